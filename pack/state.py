@@ -1,0 +1,129 @@
+"""The state of a grain pack in a periodic (possibly sheared) cell, and its contact geometry.
+
+Conventions
+-----------
+- ``cell`` is a (3, 3) array whose ROWS are the periodic cell vectors a1, a2, a3 [m]; the cell volume is
+  ``abs(det(cell))``. A Cartesian position x has fractional coordinates s = x @ inv(cell).
+- The minimum-image separation of grains i -> j is ``d = x_j - x_i`` wrapped in fractional space
+  (``ds - round(ds)``) and mapped back with ``@ cell``.
+- ``overlap`` delta = r_i + r_j - |d| [m]; a contact is a pair with delta > 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from emt import Grain
+
+__all__ = ["PackState", "Contacts", "find_contacts"]
+
+
+@dataclass(frozen=True)
+class PackState:
+    """Grains in a periodic cell.
+
+    Attributes
+    ----------
+    cell : ndarray, shape (3, 3)
+        Rows are the cell vectors [m].
+    positions : ndarray, shape (N, 3)
+        Grain centres, Cartesian [m].
+    radii : ndarray, shape (N,)
+        Grain radii [m].
+    material : ndarray of int, shape (N,)
+        Index of each grain's material in ``grains``.
+    grains : tuple of emt.Grain
+        Materials.
+    rotations : ndarray, shape (N, 3) or None
+        Accumulated small rotation vectors [rad]; None when rotations are not simulated.
+    extra : dict
+        Protocol-owned history (e.g. tangential spring displacements keyed by contact); not physics input.
+    """
+
+    cell: np.ndarray
+    positions: np.ndarray
+    radii: np.ndarray
+    material: np.ndarray
+    grains: tuple[Grain, ...]
+    rotations: np.ndarray | None = None
+    extra: dict = field(default_factory=dict, compare=False, repr=False)
+
+    @property
+    def n(self) -> int:
+        """Number of grains."""
+        return int(self.radii.shape[0])
+
+    @property
+    def volume(self) -> float:
+        """Cell volume |det(cell)| [m^3]."""
+        return float(abs(np.linalg.det(self.cell)))
+
+    @property
+    def solid_fraction(self) -> float:
+        """Solid fraction phi = sum(4/3 pi r^3) / V [-] (overlaps not subtracted)."""
+        return float(np.sum(4.0 / 3.0 * np.pi * self.radii**3) / self.volume)
+
+    @property
+    def masses(self) -> np.ndarray:
+        """Grain masses [kg]."""
+        dens = np.array([g.density for g in self.grains])[self.material]
+        return dens * 4.0 / 3.0 * np.pi * self.radii**3
+
+
+@dataclass(frozen=True)
+class Contacts:
+    """Contact geometry of a pack (pairs with positive overlap).
+
+    Attributes
+    ----------
+    i, j : ndarray of int, shape (M,)
+        Grain indices, i < j.
+    branch : ndarray, shape (M, 3)
+        Minimum-image centre-to-centre vector from i to j [m].
+    normal : ndarray, shape (M, 3)
+        Unit vector branch / |branch|.
+    overlap : ndarray, shape (M,)
+        r_i + r_j - |branch| [m], > 0.
+    """
+
+    i: np.ndarray
+    j: np.ndarray
+    branch: np.ndarray
+    normal: np.ndarray
+    overlap: np.ndarray
+
+    @property
+    def count(self) -> int:
+        return int(self.i.shape[0])
+
+
+def find_contacts(state: PackState) -> Contacts:
+    """All pairs with positive overlap, by a plain all-pairs search (reference implementation).
+
+    O(N^2) in memory chunks; the relaxation uses neighbour lists instead. Suitable for N up to a few
+    thousand and as the reference in tests.
+    """
+    x = np.asarray(state.positions, dtype=float)
+    r = np.asarray(state.radii, dtype=float)
+    inv = np.linalg.inv(state.cell)
+    s = x @ inv
+    ii, jj, bb = [], [], []
+    chunk = max(1, 2_000_000 // max(1, len(r)))
+    for start in range(0, len(r), chunk):
+        sl = slice(start, min(len(r), start + chunk))
+        ds = s[None, :, :] - s[sl, None, :]
+        ds -= np.round(ds)
+        d = ds @ state.cell
+        dist = np.linalg.norm(d, axis=-1)
+        ov = r[sl, None] + r[None, :] - dist
+        a, b = np.nonzero(ov > 0)
+        a = a + start
+        keep = b > a
+        ii.append(a[keep]); jj.append(b[keep]); bb.append(d[a[keep] - start, b[keep]])
+    i = np.concatenate(ii) if ii else np.zeros(0, int)
+    j = np.concatenate(jj) if jj else np.zeros(0, int)
+    branch = np.concatenate(bb) if bb else np.zeros((0, 3))
+    length = np.linalg.norm(branch, axis=1)
+    return Contacts(i=i, j=j, branch=branch, normal=branch / length[:, None], overlap=r[i] + r[j] - length)

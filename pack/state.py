@@ -17,7 +17,7 @@ import numpy as np
 
 from emt import Grain
 
-__all__ = ["PackState", "Contacts", "find_contacts"]
+__all__ = ["PackState", "Contacts", "find_contacts", "pair_constants", "contact_stiffness"]
 
 
 @dataclass(frozen=True)
@@ -127,3 +127,31 @@ def find_contacts(state: PackState) -> Contacts:
     branch = np.concatenate(bb) if bb else np.zeros((0, 3))
     length = np.linalg.norm(branch, axis=1)
     return Contacts(i=i, j=j, branch=branch, normal=branch / length[:, None], overlap=r[i] + r[j] - length)
+
+
+def pair_constants(state: PackState, i: np.ndarray, j: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-pair contact constants (E* [Pa], G* [Pa], R* [m]) from emt's contact law (one definition).
+
+    Grains i and j may differ in radius and material.
+    """
+    from emt import contact
+
+    shear = np.array([g.shear_modulus for g in state.grains])
+    nu = np.array([g.poisson_ratio for g in state.grains])
+    mi, mj = state.material[i], state.material[j]
+    e_star = contact.effective_young_modulus(shear[mi], nu[mi], shear[mj], nu[mj])
+    g_star = contact.effective_shear_modulus(shear[mi], nu[mi], shear[mj], nu[mj])
+    r_star = contact.effective_radius(state.radii[i], state.radii[j])
+    return e_star, g_star, r_star
+
+
+def contact_stiffness(state: PackState, contacts: Contacts) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Normal force f_n [N], normal stiffness k_n [N/m] and Mindlin tangential stiffness k_t [N/m] per contact."""
+    from emt import contact
+
+    e_star, g_star, r_star = pair_constants(state, contacts.i, contacts.j)
+    return (
+        contact.hertz_force(contacts.overlap, e_star, r_star),
+        contact.hertz_stiffness(contacts.overlap, e_star, r_star),
+        contact.mindlin_stiffness(contacts.overlap, g_star, r_star),
+    )

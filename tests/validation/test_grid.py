@@ -1,0 +1,317 @@
+"""Tests of validation.grid: per-cell moduli of reservoir grid blocks (``emtcal grid``)."""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+import emt
+from validation import grid
+
+#: Results must equal the law evaluated directly up to float round-off: the same arithmetic runs.
+ROUND_OFF = 1e-12
+
+
+@dataclass(frozen=True)
+class PowerLawStandIn:
+    """Minimal stand-in with the ElasticLaw interface used by validation.grid (Hertzian p^(1/3) scaling).
+
+    K = K0 (p/p0)^(1/3), G = G0 (p/p0)^(1/3), phi(p) = phi0 + 0.01 log10(p/p0).
+    """
+
+    bulk_ref: float = 200e6
+    shear_ref: float = 150e6
+    pressure_ref: float = 1e6
+    solid_fraction_ref: float = 0.62
+    low: float = 1e4
+    high: float = 1e8
+
+    @property
+    def pressure_range(self):
+        return (self.low, self.high)
+
+    def __call__(self, pressure, solid_fraction=None, coordination=None):
+        s = (np.asarray(pressure, float) / self.pressure_ref) ** (1 / 3)
+        return emt.Moduli(self.bulk_ref * s, self.shear_ref * s)
+
+    def solid_fraction(self, pressure):
+        return self.solid_fraction_ref + 0.01 * np.log10(np.asarray(pressure, float) / self.pressure_ref)
+
+    def to_json(self):
+        return json.dumps({"kind": "stand-in", **self.__dict__})
+
+    @classmethod
+    def from_json(cls, text):
+        d = json.loads(text)
+        d.pop("kind")
+        return cls(**d)
+
+
+def _law():
+    return PowerLawStandIn()
+
+
+def _table():
+    return grid.HydrateLawTable((0.0, 0.4), (PowerLawStandIn(), PowerLawStandIn(bulk_ref=400e6, shear_ref=300e6)))
+
+
+def _cells(n=50, seed=3):
+    rng = np.random.default_rng(seed)
+    total = rng.uniform(2e6, 2e7, n)
+    pore = total - 10 ** rng.uniform(5, 6.5, n)
+    return total, pore
+
+
+def test_effective_stress_is_total_minus_pore():
+    total, pore = _cells()
+    res = grid.evaluate_cells(_law(), total, pore)
+    np.testing.assert_allclose(res.effective_stress, total - pore, rtol=ROUND_OFF)
+
+
+def test_moduli_equal_law_at_effective_stress():
+    total, pore = _cells()
+    res = grid.evaluate_cells(_law(), total, pore)
+    m = _law()(total - pore)
+    np.testing.assert_allclose(res.bulk_modulus, m.bulk, rtol=ROUND_OFF)
+    np.testing.assert_allclose(res.shear_modulus, m.shear, rtol=ROUND_OFF)
+
+
+def test_wave_speeds_follow_moduli_and_density():
+    total, pore = _cells()
+    res = grid.evaluate_cells(_law(), total, pore)
+    np.testing.assert_allclose(res.s_speed, np.sqrt(res.shear_modulus / res.density), rtol=ROUND_OFF)
+    np.testing.assert_allclose(res.p_speed, np.sqrt((res.bulk_modulus + 4 * res.shear_modulus / 3) / res.density),
+                               rtol=ROUND_OFF)
+
+
+def test_density_is_solid_fraction_weighted_mix():
+    total, pore = _cells()
+    res = grid.evaluate_cells(_law(), total, pore)
+    phi = _law().solid_fraction(total - pore)
+    spec = grid.DensitySpec()
+    expected = phi * spec.grain_density + (1 - phi) * spec.water_density
+    np.testing.assert_allclose(res.density, expected, rtol=ROUND_OFF)
+
+
+def test_out_of_range_cells_are_flagged_and_nan():
+    total = np.array([1e7, 1e7, 1e9, 1e7])
+    pore = np.array([5e6, 1e7 - 1e3, 0.0, 1e6])   # in range, below 1e4, above 1e8, in range
+    res = grid.evaluate_cells(_law(), total, pore)
+    assert res.flag.tolist() == [0, grid.FLAG_BELOW_RANGE, grid.FLAG_ABOVE_RANGE, 0]
+    assert np.isnan(res.bulk_modulus[[1, 2]]).all() and np.isfinite(res.bulk_modulus[[0, 3]]).all()
+
+
+def test_flag_counts_match_flags():
+    total = np.array([1e7, 1e7, 1e9, 1e7])
+    pore = np.array([5e6, 1e7 - 1e3, 0.0, 2e7])
+    res = grid.evaluate_cells(_law(), total, pore)
+    assert res.flag_counts["flagged"] == 3
+    assert res.flag_counts["below_range"] == 1 and res.flag_counts["above_range"] == 1
+    assert res.flag_counts["tensile"] == 1
+
+
+def test_negative_effective_stress_is_flagged_tensile():
+    res = grid.evaluate_cells(_law(), np.array([1e6]), np.array([2e6]))
+    assert res.flag[0] == grid.FLAG_TENSILE and np.isnan(res.shear_modulus[0])
+    assert res.effective_stress[0] == pytest.approx(-1e6)
+
+
+def test_nan_input_raises_naming_field_and_cell():
+    total, pore = _cells(5)
+    pore[3] = np.nan
+    with pytest.raises(ValueError, match=r"'pore_pressure' is not finite in cell 3"):
+        grid.evaluate_cells(_law(), total, pore)
+
+
+def test_nan_input_flagged_when_asked():
+    total, pore = _cells(5)
+    total[2] = np.nan
+    res = grid.evaluate_cells(_law(), total, pore, flag_invalid=True)
+    assert res.flag[2] == grid.FLAG_NONFINITE and res.flag_counts["nonfinite_input"] == 1
+    assert np.isnan(res.bulk_modulus[2])
+
+
+def test_saturation_outside_unit_interval_raises():
+    total, pore = _cells(4)
+    with pytest.raises(ValueError, match=r"'hydrate_saturation' = 1.2 in cell 1 is outside the allowed range \[0, 1\]"):
+        grid.evaluate_cells(_table(), total, pore, np.array([0.1, 1.2, 0.2, 0.3]))
+
+
+def test_saturation_outside_unit_interval_flagged_when_asked():
+    total, pore = _cells(3)
+    res = grid.evaluate_cells(_table(), total, pore, np.array([0.1, -0.1, 0.2]), flag_invalid=True)
+    assert res.flag.tolist() == [0, grid.FLAG_SATURATION_INVALID, 0]
+
+
+def test_saturation_beyond_table_nodes_is_flagged():
+    total, pore = _cells(2)
+    res = grid.evaluate_cells(_table(), total, pore, np.array([0.2, 0.7]))
+    assert res.flag.tolist() == [0, grid.FLAG_SATURATION_RANGE] and np.isnan(res.bulk_modulus[1])
+
+
+def test_table_reproduces_node_laws_at_nodes():
+    table, p = _table(), np.array([1e6, 3e6])
+    for s, law in zip(table.hydrate_saturation, table.laws):
+        np.testing.assert_allclose(table(p, np.full(2, s)).bulk, law(p).bulk, rtol=ROUND_OFF)
+
+
+def test_table_interpolates_linearly_between_nodes():
+    table, p = _table(), np.array([1e6])
+    mid = table(p, np.array([0.1]))   # a quarter of the way from node 0.0 to node 0.4
+    expected = 0.75 * table.laws[0](p).shear + 0.25 * table.laws[1](p).shear
+    np.testing.assert_allclose(mid.shear, expected, rtol=ROUND_OFF)
+
+
+def test_table_json_round_trip():
+    table = _table()
+    back = grid.HydrateLawTable.from_json(table.to_json(), law_type=PowerLawStandIn)
+    assert back == table
+
+
+def test_saturation_field_with_plain_law_is_an_error():
+    total, pore = _cells(3)
+    with pytest.raises(ValueError, match="needs a hydrate law table"):
+        grid.evaluate_cells(_law(), total, pore, np.full(3, 0.1))
+
+
+def test_table_without_saturation_field_is_an_error():
+    total, pore = _cells(3)
+    with pytest.raises(ValueError, match="give the hydrate-saturation field"):
+        grid.evaluate_cells(_table(), total, pore)
+
+
+def test_chunked_equals_single_chunk():
+    total, pore = _cells(101)
+    a = grid.evaluate_cells(_law(), total, pore, chunk=7)
+    b = grid.evaluate_cells(_law(), total, pore)
+    np.testing.assert_array_equal(a.bulk_modulus, b.bulk_modulus)
+    np.testing.assert_array_equal(a.flag, b.flag)
+
+
+def _write_csv(path, total, pore, extra=None):
+    cols = {"total_stress": total, "pore_pressure": pore, **(extra or {})}
+    np.savetxt(path, np.column_stack(list(cols.values())), delimiter=",", header=",".join(cols), comments="")
+
+
+def _write_law(tmp_path, law):
+    path = tmp_path / "law.json"
+    path.write_text(law.to_json())
+    return path
+
+
+def test_csv_round_trip_adds_fields(tmp_path):
+    total, pore = _cells(20)
+    _write_csv(tmp_path / "g.csv", total, pore)
+    res = grid.run_grid(_write_law(tmp_path, _law()), tmp_path / "g.csv", tmp_path / "o.csv", law_type=PowerLawStandIn)
+    out = grid.read_grid(res.out)
+    np.testing.assert_allclose(out.cell_fields["bulk_modulus"], _law()(total - pore).bulk, rtol=ROUND_OFF)
+    np.testing.assert_array_equal(out.cell_fields["total_stress"], total)
+
+
+def _tet_mesh(n_cells, total, pore, sat=None):
+    import meshio
+
+    pts = np.random.default_rng(0).random((n_cells + 3, 3))
+    cells = np.array([[k, k + 1, k + 2, k + 3] for k in range(n_cells)])
+    data = {"total_stress": [total], "pore_pressure": [pore]}
+    if sat is not None:
+        data["sh"] = [sat]
+    return meshio.Mesh(pts, [("tetra", cells)], cell_data=data)
+
+
+def test_meshio_vtu_round_trip(tmp_path):
+    total, pore = _cells(12)
+    _tet_mesh(12, total, pore).write(tmp_path / "g.vtu")
+    res = grid.run_grid(_write_law(tmp_path, _law()), tmp_path / "g.vtu", law_type=PowerLawStandIn)
+    import meshio
+
+    mesh = meshio.read(res.out)
+    np.testing.assert_allclose(mesh.cell_data["shear_modulus"][0], _law()(total - pore).shear, rtol=ROUND_OFF)
+    assert mesh.cell_data["emtcal_flag"][0].dtype.kind == "i"
+
+
+def test_hdf5_stream_equals_in_memory(tmp_path):
+    import h5py
+
+    total, pore = _cells(103)
+    total[5] = 1e9   # an above-range cell
+    with h5py.File(tmp_path / "g.h5", "w") as fh:
+        fh["total_stress"], fh["pore_pressure"] = total, pore
+    res = grid.run_grid(_write_law(tmp_path, _law()), tmp_path / "g.h5", chunk=10, law_type=PowerLawStandIn)
+    mem = grid.evaluate_cells(_law(), total, pore)
+    with h5py.File(res.out, "r") as fh:
+        np.testing.assert_array_equal(fh["bulk_modulus"][:], mem.bulk_modulus)
+        np.testing.assert_array_equal(fh["emtcal_flag"][:], mem.flag)
+    assert res.flag_counts == mem.flag_counts
+
+
+def test_missing_field_exits_2_naming_it(tmp_path, capsys, monkeypatch):
+    total, pore = _cells(5)
+    _write_csv(tmp_path / "g.csv", total, pore)
+    monkeypatch.setattr(emt, "ElasticLaw", PowerLawStandIn, raising=False)
+    rc = grid.main([str(_write_law(tmp_path, _law())), str(tmp_path / "g.csv"), "--pore-pressure", "u"])
+    assert rc == 2 and "cell field 'u' (pore pressure) is missing" in capsys.readouterr().err
+
+
+def test_cli_prints_flag_count(tmp_path, capsys, monkeypatch):
+    total, pore = _cells(5)
+    pore[0] = total[0] + 1.0   # tensile cell
+    _write_csv(tmp_path / "g.csv", total, pore)
+    monkeypatch.setattr(emt, "ElasticLaw", PowerLawStandIn, raising=False)
+    rc = grid.main([str(_write_law(tmp_path, _law())), str(tmp_path / "g.csv"), "--out", str(tmp_path / "o.csv")])
+    report = json.loads(capsys.readouterr().out)
+    assert rc == 0 and report["flagged"] == 1 and report["flag_counts"]["tensile"] == 1
+
+
+def test_cli_hydrate_saturation_field(tmp_path, capsys, monkeypatch):
+    total, pore = _cells(4)
+    sat = np.array([0.0, 0.1, 0.2, 0.4])
+    _write_csv(tmp_path / "g.csv", total, pore, {"sh": sat})
+    monkeypatch.setattr(emt, "ElasticLaw", PowerLawStandIn, raising=False)
+    law_path = tmp_path / "table.json"
+    law_path.write_text(_table().to_json())
+    rc = grid.main([str(law_path), str(tmp_path / "g.csv"), "--hydrate-saturation", "sh", "--out",
+                    str(tmp_path / "o.csv")])
+    out = grid.read_grid(tmp_path / "o.csv").cell_fields
+    assert rc == 0
+    np.testing.assert_allclose(out["bulk_modulus"], _table()(total - pore, sat).bulk, rtol=ROUND_OFF)
+
+
+def test_failed_run_writes_nothing(tmp_path, monkeypatch):
+    total, pore = _cells(5)
+    pore[1] = np.nan
+    _write_csv(tmp_path / "g.csv", total, pore)
+    monkeypatch.setattr(emt, "ElasticLaw", PowerLawStandIn, raising=False)
+    rc = grid.main([str(_write_law(tmp_path, _law())), str(tmp_path / "g.csv"), "--out", str(tmp_path / "o.csv")])
+    assert rc == 2 and sorted(os.listdir(tmp_path)) == ["g.csv", "law.json"]
+
+
+def test_hdf5_failed_run_writes_nothing(tmp_path):
+    import h5py
+
+    total, pore = _cells(6)
+    total[4] = np.inf
+    with h5py.File(tmp_path / "g.h5", "w") as fh:
+        fh["total_stress"], fh["pore_pressure"] = total, pore
+    with pytest.raises(ValueError, match="cell 4 has broken input"):
+        grid.run_grid(_write_law(tmp_path, _law()), tmp_path / "g.h5", law_type=PowerLawStandIn)
+    assert sorted(os.listdir(tmp_path)) == ["g.h5", "law.json"]
+
+
+def test_help_exits_zero(capsys):
+    with pytest.raises(SystemExit) as exc:
+        grid.main(["--help"])
+    assert exc.value.code == 0 and "--scheduler" in capsys.readouterr().out
+
+
+def test_local_cluster_equals_threads():
+    from distributed import LocalCluster
+
+    total, pore = _cells(60)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        res = grid.evaluate_cells(_law(), total, pore, chunk=16, scheduler=cluster.scheduler_address)
+    np.testing.assert_array_equal(res.bulk_modulus, grid.evaluate_cells(_law(), total, pore).bulk_modulus)

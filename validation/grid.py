@@ -1,0 +1,778 @@
+"""Elastic moduli for reservoir grid blocks: ``emtcal grid LAW.json GRID``.
+
+A coupled flow/geomechanics simulation (e.g. TOUGH+HYDRATE with FLAC3D) needs, in every grid block, the
+elastic moduli that follow the current pore pressure and hydrate saturation. This module reads a grid
+(any format meshio reads, CSV, or an HDF5 file of 1-D cell datasets), evaluates a calibrated elastic law
+at each cell's effective stress and writes the same grid back with per-cell fields
+
+``effective_stress`` [Pa], ``bulk_modulus`` K [Pa], ``shear_modulus`` G [Pa], ``density`` [kg/m^3],
+``p_speed`` V_P [m/s], ``s_speed`` V_S [m/s] and ``emtcal_flag`` (int bit mask).
+
+Effective stress (Terzaghi 1943, the saturated case of S4 eq. 38 with S_r = 1):
+
+.. math:: p' = p - u
+
+with p the mean total stress (compression positive) and u the pore pressure.
+
+Moduli: K, G = law(p') (the law's own state relations supply phi and Z). With a hydrate saturation
+field the law must be a :class:`HydrateLawTable` (laws fitted at fixed hydrate saturations S_h);
+K and G are interpolated linearly in S_h between the two nearest tabulated laws, each evaluated at the
+same p'. Density (bulk, [kg/m^3]) is either a cell field (``--density NAME``) or
+
+.. math:: \\rho = \\phi \\rho_g + (1 - \\phi)\\,[S_h \\rho_h + (1 - S_h) \\rho_w]
+
+with phi the frame (sediment) solid fraction (``--solid-fraction NAME`` field, else the law's state
+relation phi(p')), rho_g, rho_h, rho_w grain, hydrate and water densities. Wave speeds are
+V_P = sqrt((K + 4G/3)/rho), V_S = sqrt(G/rho) (S4 eq. 11) of the drained frame moduli: no Gassmann
+fluid substitution is applied (the law describes the frame; saturated V_P is higher).
+
+Per-cell flags (``emtcal_flag``, bits may combine)
+-------------------------------------------------
+
+=====  ===========================  ===================================================================
+bit    name                         meaning
+=====  ===========================  ===================================================================
+1      ``FLAG_BELOW_RANGE``         0 < p' < law.pressure_range[0]
+2      ``FLAG_ABOVE_RANGE``         p' > law.pressure_range[1]
+4      ``FLAG_TENSILE``             p' <= 0 (no Hertzian contact stiffness: grains separate)
+8      ``FLAG_NONFINITE``           NaN or inf in an input field of that cell
+16     ``FLAG_SATURATION_RANGE``    S_h in [0, 1] but outside the table's calibrated S_h range
+32     ``FLAG_SATURATION_INVALID``  S_h outside [0, 1]
+=====  ===========================  ===================================================================
+
+A flagged cell gets NaN in K, G, V_P, V_S (never an extrapolated value); its ``effective_stress`` is
+still written (NaN where an input is not finite). The counts of flagged cells, per bit, are printed
+and returned in :class:`GridResult`. Broken input data (bits 8 and 32) are an error by default: the
+command exits with status 2 naming the field, the first offending cell and the allowed range, and
+writes nothing; ``--flag-invalid`` turns them into per-cell flags instead. A missing field is always an
+error. Out-of-range and tensile cells are physical states the law was not calibrated for: always flags.
+
+Large grids
+-----------
+Evaluation runs chunk by chunk with ``dask.array`` (``--chunk N`` cells per chunk), on the local
+threaded scheduler or on a Dask cluster (``--scheduler ADDRESS``). meshio and CSV grids are read
+into memory by their readers; an HDF5 grid (``.h5``/``.hdf5``: one 1-D dataset per cell field at the
+root) is streamed from disk to disk, so grids larger than memory pass through.
+
+Output is written to a temporary file in the target directory and moved into place with
+``os.replace``: a failed run leaves no partial file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+import emt
+
+__all__ = [
+    "FLAG_BELOW_RANGE", "FLAG_ABOVE_RANGE", "FLAG_TENSILE", "FLAG_NONFINITE", "FLAG_SATURATION_RANGE",
+    "FLAG_SATURATION_INVALID", "FLAG_NAMES", "OUTPUT_FIELDS", "HydrateLawTable", "DensitySpec",
+    "CellModuli", "GridResult", "load_law", "evaluate_cells", "read_grid", "write_grid", "run_grid", "main",
+]
+
+FLAG_BELOW_RANGE = 1
+FLAG_ABOVE_RANGE = 2
+FLAG_TENSILE = 4
+FLAG_NONFINITE = 8
+FLAG_SATURATION_RANGE = 16
+FLAG_SATURATION_INVALID = 32
+#: Flag bit -> name, in bit order.
+FLAG_NAMES = {
+    FLAG_BELOW_RANGE: "below_range",
+    FLAG_ABOVE_RANGE: "above_range",
+    FLAG_TENSILE: "tensile",
+    FLAG_NONFINITE: "nonfinite_input",
+    FLAG_SATURATION_RANGE: "saturation_outside_table",
+    FLAG_SATURATION_INVALID: "saturation_invalid",
+}
+#: Bits that mean broken input data (an error unless ``flag_invalid``).
+INVALID_INPUT_BITS = FLAG_NONFINITE | FLAG_SATURATION_INVALID
+#: Names of the fields written per cell, in column order of the evaluation.
+OUTPUT_FIELDS = ("effective_stress", "bulk_modulus", "shear_modulus", "density", "p_speed", "s_speed",
+                 "emtcal_flag")
+
+#: Water density at about 20 C [kg/m^3] (CRC Handbook of Chemistry and Physics, 0.9982 g/cm^3).
+WATER_DENSITY = 998.2
+
+TABLE_KIND = "emtcal.hydrate-law-table"
+
+
+# ----------------------------------------------------------------------------------------------- laws
+@dataclass(frozen=True)
+class HydrateLawTable:
+    """Elastic laws fitted at fixed hydrate saturations, interpolated linearly in S_h.
+
+    .. math:: M(p', S_h) = (1 - t)\\,M_k(p') + t\\,M_{k+1}(p'), \\quad
+              t = \\frac{S_h - S_k}{S_{k+1} - S_k}, \\; S_k \\le S_h \\le S_{k+1}
+
+    for M in {K, G}. Linear interpolation between calibrated nodes is an assumption of this table, not
+    physics; the nodes should be close enough that K(S_h) is nearly linear between them.
+
+    Parameters
+    ----------
+    hydrate_saturation : tuple of float
+        Strictly increasing hydrate saturations S_h of the nodes [-], in [0, 1].
+    laws : tuple
+        One elastic law per node (callable ``law(pressure) -> emt.Moduli`` with ``pressure_range``).
+    """
+
+    hydrate_saturation: tuple
+    laws: tuple
+
+    def __post_init__(self) -> None:
+        s = np.asarray(self.hydrate_saturation, dtype=float)
+        if s.ndim != 1 or s.size < 1 or len(self.laws) != s.size:
+            raise ValueError(f"hydrate_saturation ({s.size} nodes) and laws ({len(self.laws)}) must have the same "
+                             "length >= 1")
+        if np.any(np.diff(s) <= 0) or s[0] < 0 or s[-1] > 1:
+            raise ValueError(f"hydrate_saturation = {s.tolist()} must be strictly increasing within [0, 1]")
+
+    @property
+    def pressure_range(self) -> tuple[float, float]:
+        """Effective pressures [Pa] inside every node's calibrated range (their intersection)."""
+        lo = max(float(law.pressure_range[0]) for law in self.laws)
+        hi = min(float(law.pressure_range[1]) for law in self.laws)
+        return lo, hi
+
+    @property
+    def saturation_range(self) -> tuple[float, float]:
+        """Calibrated hydrate saturations [-]: first and last node."""
+        return float(self.hydrate_saturation[0]), float(self.hydrate_saturation[-1])
+
+    def solid_fraction(self, pressure):
+        """Frame solid fraction [-] from the first node's state relation (hydrate-free when S_0 = 0)."""
+        return _law_solid_fraction(self.laws[0], pressure)
+
+    def __call__(self, pressure, hydrate_saturation) -> emt.Moduli:
+        """K, G [Pa] at effective pressure [Pa] and hydrate saturation [-] (arrays broadcast).
+
+        Values outside the calibrated S_h range are NaN (flagged by :func:`evaluate_cells`).
+        """
+        p, sh = np.broadcast_arrays(np.asarray(pressure, float), np.asarray(hydrate_saturation, float))
+        nodes = np.asarray(self.hydrate_saturation, float)
+        bulk = np.full(p.shape, np.nan)
+        shear = np.full(p.shape, np.nan)
+        if nodes.size == 1:
+            inside = sh == nodes[0]
+            m = self.laws[0](p[inside])
+            bulk[inside], shear[inside] = m.bulk, m.shear
+            return emt.Moduli(bulk, shear)
+        k = np.clip(np.searchsorted(nodes, sh, side="right") - 1, 0, nodes.size - 2)
+        inside = (sh >= nodes[0]) & (sh <= nodes[-1])
+        for node in range(nodes.size - 1):
+            sel = inside & (k == node)
+            if not np.any(sel):
+                continue
+            t = (sh[sel] - nodes[node]) / (nodes[node + 1] - nodes[node])
+            a, b = self.laws[node](p[sel]), self.laws[node + 1](p[sel])
+            bulk[sel] = (1 - t) * np.asarray(a.bulk) + t * np.asarray(b.bulk)
+            shear[sel] = (1 - t) * np.asarray(a.shear) + t * np.asarray(b.shear)
+        return emt.Moduli(bulk, shear)
+
+    def to_json(self) -> str:
+        """JSON text: ``{"kind": "emtcal.hydrate-law-table", "hydrate_saturation": [...], "laws": [...]}``."""
+        return json.dumps({"kind": TABLE_KIND, "hydrate_saturation": [float(s) for s in self.hydrate_saturation],
+                           "laws": [json.loads(law.to_json()) for law in self.laws]})
+
+    @classmethod
+    def from_json(cls, text: str, law_type=None) -> "HydrateLawTable":
+        """Rebuild from :meth:`to_json` text; node laws are read with ``law_type.from_json`` (default
+        ``emt.ElasticLaw``)."""
+        data = json.loads(text)
+        if data.get("kind") != TABLE_KIND:
+            raise ValueError(f"kind = {data.get('kind')!r}; expected {TABLE_KIND!r}")
+        law_type = law_type or emt.ElasticLaw
+        laws = tuple(law_type.from_json(json.dumps(d)) for d in data["laws"])
+        return cls(tuple(float(s) for s in data["hydrate_saturation"]), laws)
+
+
+def load_law(text: str, law_type=None):
+    """An elastic law from JSON text: a :class:`HydrateLawTable` or an ``emt.ElasticLaw``.
+
+    Parameters
+    ----------
+    text : str
+        JSON written by ``HydrateLawTable.to_json`` or ``emt.ElasticLaw.to_json``.
+    law_type : type, optional
+        Class with ``from_json`` for plain laws; default ``emt.ElasticLaw``.
+    """
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"law file is not valid JSON: {exc}") from exc
+    if isinstance(data, dict) and data.get("kind") == TABLE_KIND:
+        return HydrateLawTable.from_json(text, law_type=law_type)
+    law_type = law_type or emt.ElasticLaw
+    return law_type.from_json(text)
+
+
+def _law_solid_fraction(law, pressure):
+    """The law's solid-fraction state relation phi(p) [-], or raise if the law has none."""
+    for name in ("solid_fraction", "solid_fraction_at"):
+        fn = getattr(law, name, None)
+        if callable(fn):
+            return np.asarray(fn(pressure), dtype=float)
+    raise ValueError("the law has no solid-fraction state relation; give a --solid-fraction or --density field")
+
+
+# ------------------------------------------------------------------------------------------ evaluation
+@dataclass(frozen=True)
+class DensitySpec:
+    """Densities used when bulk density is computed from solid fraction and hydrate saturation.
+
+    Parameters
+    ----------
+    grain_density : float
+        Sediment grain density rho_g [kg/m^3]; default ``emt.QUARTZ.density``.
+    hydrate_density : float
+        Hydrate density rho_h [kg/m^3]; default ``emt.HYDRATE.density``.
+    water_density : float
+        Pore water density rho_w [kg/m^3]; default 998.2 (water at 20 C).
+    """
+
+    grain_density: float = emt.QUARTZ.density
+    hydrate_density: float = emt.HYDRATE.density
+    water_density: float = WATER_DENSITY
+
+    def __post_init__(self) -> None:
+        for name in ("grain_density", "hydrate_density", "water_density"):
+            v = float(getattr(self, name))
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"{name} = {v!r} is outside the allowed range (0, inf) [kg/m^3]")
+
+
+def _evaluate_block(total, pore, sat, solid, dens, *, law, density_spec, has_sat, has_solid, has_dens):
+    """Evaluate one chunk; returns an (n, 7) float array in :data:`OUTPUT_FIELDS` order."""
+    total = np.asarray(total, float)
+    pore = np.asarray(pore, float)
+    n = total.shape[0]
+    out = np.full((n, len(OUTPUT_FIELDS)), np.nan)
+    flag = np.zeros(n, dtype=np.int64)
+    finite = np.isfinite(total) & np.isfinite(pore)
+    sh = np.zeros(n) if not has_sat else np.asarray(sat, float)
+    if has_sat:
+        finite &= np.isfinite(sh)
+        bad_sat = np.isfinite(sh) & ((sh < 0) | (sh > 1))
+        flag[bad_sat] |= FLAG_SATURATION_INVALID
+        lo_s, hi_s = law.saturation_range
+        flag[np.isfinite(sh) & ~bad_sat & ((sh < lo_s) | (sh > hi_s))] |= FLAG_SATURATION_RANGE
+    if has_solid:
+        finite &= np.isfinite(np.asarray(solid, float))
+    if has_dens:
+        finite &= np.isfinite(np.asarray(dens, float))
+    flag[~finite] |= FLAG_NONFINITE
+    with np.errstate(invalid="ignore"):
+        p_eff = total - pore
+    out[:, 0] = p_eff
+    lo, hi = law.pressure_range
+    with np.errstate(invalid="ignore"):
+        flag[finite & (p_eff <= 0)] |= FLAG_TENSILE
+        flag[finite & (p_eff > 0) & (p_eff < lo)] |= FLAG_BELOW_RANGE
+        flag[finite & (p_eff > hi)] |= FLAG_ABOVE_RANGE
+    ok = flag == 0
+    if np.any(ok):
+        p_ok = p_eff[ok]
+        m = law(p_ok, sh[ok]) if has_sat else law(p_ok)
+        bulk = np.broadcast_to(np.asarray(m.bulk, float), p_ok.shape)
+        shear = np.broadcast_to(np.asarray(m.shear, float), p_ok.shape)
+        if has_dens:
+            rho = np.asarray(dens, float)[ok]
+        else:
+            phi = np.asarray(solid, float)[ok] if has_solid else _law_solid_fraction(law, p_ok)
+            fluid = sh[ok] * density_spec.hydrate_density + (1.0 - sh[ok]) * density_spec.water_density
+            rho = phi * density_spec.grain_density + (1.0 - phi) * fluid
+        out[ok, 1] = bulk
+        out[ok, 2] = shear
+        out[ok, 3] = rho
+        out[ok, 4] = np.sqrt((bulk + 4.0 * shear / 3.0) / rho)   # S4 eq. 11
+        out[ok, 5] = np.sqrt(shear / rho)
+    out[:, 6] = flag
+    return out
+
+
+@dataclass(frozen=True)
+class CellModuli:
+    """Per-cell results of :func:`evaluate_cells` (in-memory arrays, shape (n,)).
+
+    Attributes
+    ----------
+    effective_stress, bulk_modulus, shear_modulus : ndarray
+        p' [Pa], K [Pa], G [Pa]; K, G NaN where flagged.
+    density, p_speed, s_speed : ndarray
+        rho [kg/m^3], V_P [m/s], V_S [m/s]; NaN where flagged.
+    flag : ndarray of int
+        Bit mask per cell (see module docstring).
+    flag_counts : dict
+        Flag name -> number of cells with that bit set, plus ``"flagged"`` (cells with any bit).
+    wall_time : float
+        Evaluation wall time [s].
+    """
+
+    effective_stress: np.ndarray
+    bulk_modulus: np.ndarray
+    shear_modulus: np.ndarray
+    density: np.ndarray
+    p_speed: np.ndarray
+    s_speed: np.ndarray
+    flag: np.ndarray
+    flag_counts: dict
+    wall_time: float
+
+    def field(self, name: str) -> np.ndarray:
+        """Output field by its name in :data:`OUTPUT_FIELDS`."""
+        return self.flag if name == "emtcal_flag" else getattr(self, name)
+
+
+def _lazy_table(law, total, pore, sat=None, solid=None, dens=None, *, chunk=None, density_spec=None):
+    """The dask array (n, 7) of results, one block per chunk of cells."""
+    import dask.array as da
+
+    density_spec = density_spec or DensitySpec()
+    total_d = da.asarray(total)
+    n = total_d.shape[0]
+    chunk = int(chunk) if chunk else max(1, min(n, 1_000_000))
+    if chunk < 1:
+        raise ValueError(f"chunk = {chunk} is outside the allowed range [1, inf) cells")
+
+    def as_d(x):
+        x = da.asarray(x)
+        if x.ndim != 1 or x.shape[0] != n:
+            raise ValueError(f"cell field has shape {x.shape}; expected ({n},)")
+        return x.rechunk(chunk)
+
+    has_sat, has_solid, has_dens = sat is not None, solid is not None, dens is not None
+    if has_sat and not isinstance(law, HydrateLawTable):
+        raise ValueError("a hydrate-saturation field needs a hydrate law table (HydrateLawTable JSON); the law "
+                         "given has no hydrate dependence")
+    if isinstance(law, HydrateLawTable) and not has_sat:
+        raise ValueError("the law is a hydrate law table: give the hydrate-saturation field")
+    args = [as_d(total), as_d(pore)]
+    for x, has in ((sat, has_sat), (solid, has_solid), (dens, has_dens)):
+        args.append(as_d(x) if has else args[0])
+    return da.map_blocks(
+        _evaluate_block, *args, law=law, density_spec=density_spec, has_sat=has_sat, has_solid=has_solid,
+        has_dens=has_dens, new_axis=1, chunks=(args[0].chunks[0], (len(OUTPUT_FIELDS),)), dtype=float,
+        meta=np.empty((0, 0)),
+    )
+
+
+def count_flags(flag: np.ndarray) -> dict:
+    """Number of cells per flag bit, and ``"flagged"`` (any bit) [-]."""
+    flag = np.asarray(flag, dtype=np.int64)
+    counts = {name: int(np.count_nonzero(flag & bit)) for bit, name in FLAG_NAMES.items()}
+    counts["flagged"] = int(np.count_nonzero(flag))
+    return counts
+
+
+def _check_invalid(flag: np.ndarray, fields: dict) -> None:
+    """Raise ValueError naming the first cell with broken input data."""
+    bad = np.flatnonzero(np.asarray(flag, np.int64) & INVALID_INPUT_BITS)
+    if bad.size == 0:
+        return
+    i = int(bad[0])
+    for name, values in fields.items():
+        if values is None:
+            continue
+        v = float(np.asarray(values[i]))
+        if not np.isfinite(v):
+            raise ValueError(f"field {name!r} is not finite in cell {i} ({v!r}); {bad.size} cell(s) have broken "
+                             "input (use flag_invalid / --flag-invalid to flag them instead)")
+        if name == "hydrate_saturation" and not 0 <= v <= 1:
+            raise ValueError(f"field {name!r} = {v!r} in cell {i} is outside the allowed range [0, 1]; "
+                             f"{bad.size} cell(s) have broken input (use --flag-invalid to flag them instead)")
+    raise ValueError(f"{bad.size} cell(s) have broken input, first cell {i}")
+
+
+def evaluate_cells(law, total_stress, pore_pressure, hydrate_saturation=None, *, solid_fraction=None,
+                   density=None, density_spec: DensitySpec | None = None, chunk: int | None = None,
+                   scheduler: str | None = None, flag_invalid: bool = False) -> CellModuli:
+    """Moduli and wave speeds per cell at the effective stress p' = p - u (Terzaghi; S4 eq. 38, S_r = 1).
+
+    .. math:: p' = p - u, \\quad (K, G) = \\mathrm{law}(p'[, S_h]), \\quad
+              V_P = \\sqrt{(K + 4G/3)/\\rho}, \\; V_S = \\sqrt{G/\\rho}
+
+    Parameters
+    ----------
+    law : emt.ElasticLaw or HydrateLawTable
+        Calibrated law with ``pressure_range`` [Pa]; a table when ``hydrate_saturation`` is given.
+    total_stress : array_like, shape (n,)
+        Mean total stress per cell, compression positive [Pa] (numpy or dask array).
+    pore_pressure : array_like, shape (n,)
+        Pore pressure per cell [Pa].
+    hydrate_saturation : array_like, shape (n,), optional
+        Share of the pore volume held by hydrate S_h [-], in [0, 1].
+    solid_fraction : array_like, shape (n,), optional
+        Frame solid fraction for the density [-]; default the law's phi(p').
+    density : array_like, shape (n,), optional
+        Bulk density [kg/m^3]; overrides the computed one.
+    density_spec : DensitySpec, optional
+        Grain, hydrate and water densities [kg/m^3] for the computed density.
+    chunk : int, optional
+        Cells per dask chunk [-]; default min(n, 10^6).
+    scheduler : str, optional
+        Address of a Dask scheduler (``tcp://host:port``); default the local threaded scheduler.
+    flag_invalid : bool
+        Flag cells with NaN/inf input or S_h outside [0, 1] instead of raising.
+
+    Returns
+    -------
+    CellModuli
+        Per-cell arrays; flagged cells hold NaN moduli and speeds.
+
+    Raises
+    ------
+    ValueError
+        Broken input data (unless ``flag_invalid``), mismatched field lengths, or a saturation field
+        without a hydrate law table.
+    """
+    t0 = time.perf_counter()
+    table = _lazy_table(law, total_stress, pore_pressure, hydrate_saturation, solid_fraction, density,
+                        chunk=chunk, density_spec=density_spec)
+    values = _compute(table, scheduler)
+    flag = values[:, 6].astype(np.int64)
+    if not flag_invalid:
+        _check_invalid(flag, {"total_stress": total_stress, "pore_pressure": pore_pressure,
+                              "hydrate_saturation": hydrate_saturation, "solid_fraction": solid_fraction,
+                              "density": density})
+    cols = {name: values[:, k] for k, name in enumerate(OUTPUT_FIELDS[:-1])}
+    return CellModuli(**cols, flag=flag, flag_counts=count_flags(flag), wall_time=time.perf_counter() - t0)
+
+
+def _compute(lazy, scheduler):
+    if scheduler is None:
+        return np.asarray(lazy.compute(scheduler="threads"))
+    from distributed import Client
+
+    with Client(scheduler, set_as_default=False) as client:
+        return np.asarray(client.compute(lazy).result())
+
+
+# -------------------------------------------------------------------------------------------- grid I/O
+@dataclass(frozen=True)
+class GridData:
+    """A grid read by :func:`read_grid`: its cell fields (concatenated over cell blocks) and the source.
+
+    Attributes
+    ----------
+    kind : str
+        ``"meshio"``, ``"csv"`` or ``"hdf5"``.
+    cell_fields : dict
+        Field name -> array of shape (n,) (h5py datasets for HDF5, read lazily).
+    n_cells : int
+        Number of cells.
+    mesh : object
+        The meshio.Mesh for ``kind == "meshio"``, else None.
+    path : Path
+        Source file.
+    """
+
+    kind: str
+    cell_fields: dict
+    n_cells: int
+    mesh: object
+    path: Path
+
+
+HDF5_SUFFIXES = (".h5", ".hdf5")
+
+
+def read_grid(path) -> GridData:
+    """Read a grid's cell fields from a meshio file, a CSV (header row of field names) or HDF5.
+
+    Parameters
+    ----------
+    path : str or Path
+        Grid file. ``.csv``: one row per cell, comma separated, first row names the columns.
+        ``.h5``/``.hdf5``: root datasets of shape (n,), one per cell field (opened lazily).
+        Anything else: read with ``meshio.read``; scalar cell data of every block are concatenated.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"grid file {str(path)!r} does not exist")
+    suffix = path.suffix.lower()
+    if suffix == ".csv":
+        with open(path) as fh:
+            header = fh.readline().strip()
+        names = [h.strip() for h in header.split(",")]
+        if not names or any(not h for h in names):
+            raise ValueError(f"{path}: first row must name every column, got {header!r}")
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+        if data.shape[1] != len(names):
+            raise ValueError(f"{path}: {data.shape[1]} columns but {len(names)} names in the header")
+        fields = {name: data[:, k] for k, name in enumerate(names)}
+        return GridData("csv", fields, data.shape[0], None, path)
+    if suffix in HDF5_SUFFIXES:
+        import h5py
+
+        fh = h5py.File(path, "r")
+        fields = {name: ds for name, ds in fh.items() if isinstance(ds, h5py.Dataset) and ds.ndim == 1}
+        sizes = {ds.shape[0] for ds in fields.values()}
+        if len(sizes) > 1:
+            raise ValueError(f"{path}: 1-D datasets have different lengths {sorted(sizes)}")
+        return GridData("hdf5", fields, sizes.pop() if sizes else 0, fh, path)
+    import meshio
+
+    mesh = meshio.read(path)
+    fields = {}
+    for name, blocks in mesh.cell_data.items():
+        arrays = [np.asarray(b) for b in blocks]
+        if all(a.ndim == 1 or (a.ndim == 2 and a.shape[1] == 1) for a in arrays):
+            fields[name] = np.concatenate([a.reshape(-1) for a in arrays])
+    n = sum(len(c.data) for c in mesh.cells)
+    return GridData("meshio", fields, n, mesh, path)
+
+
+def write_grid(grid: GridData, out, new_fields: dict) -> Path:
+    """Write ``grid`` with ``new_fields`` (name -> array (n,)) added, atomically (temp file + os.replace).
+
+    The output format follows the suffix of ``out`` for CSV/HDF5 and meshio's choice otherwise; a CSV or
+    HDF5 grid is written as CSV or HDF5 respectively.
+    """
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=out.suffix)
+    os.close(fd)
+    try:
+        if grid.kind == "csv" or out.suffix.lower() == ".csv":
+            names = list(grid.cell_fields) + [k for k in new_fields if k not in grid.cell_fields]
+            cols = [np.asarray(new_fields.get(k, grid.cell_fields.get(k)), float) for k in names]
+            np.savetxt(tmp, np.column_stack(cols), delimiter=",", header=",".join(names), comments="",
+                       fmt="%.17g")
+        elif grid.kind == "meshio":
+            import meshio
+
+            mesh = grid.mesh
+            sizes = np.cumsum([0] + [len(c.data) for c in mesh.cells])
+            cell_data = {k: v for k, v in mesh.cell_data.items()}
+            for name, values in new_fields.items():
+                values = np.asarray(values)
+                cell_data[name] = [values[sizes[b]:sizes[b + 1]] for b in range(len(mesh.cells))]
+            meshio.write(tmp, meshio.Mesh(mesh.points, mesh.cells, point_data=mesh.point_data,
+                                          cell_data=cell_data, field_data=mesh.field_data))
+        else:
+            raise ValueError("HDF5 grids are written by run_grid's streaming path")
+        os.replace(tmp, out)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return out
+
+
+# -------------------------------------------------------------------------------------------- driver
+@dataclass(frozen=True)
+class GridResult:
+    """Outcome of :func:`run_grid`.
+
+    Attributes
+    ----------
+    out : Path
+        File written.
+    n_cells : int
+        Cells evaluated.
+    flag_counts : dict
+        Flag name -> number of cells with that bit, plus ``"flagged"`` (cells with any bit).
+    pressure_range : tuple of float
+        The law's calibrated effective-pressure range [Pa].
+    wall_time : float
+        Total wall time, reading to writing [s].
+    cells_per_second : float
+        n_cells / wall_time [1/s].
+    converged : bool
+        True: a closed-form evaluation, nothing iterates (kept for the Result convention).
+    """
+
+    out: Path
+    n_cells: int
+    flag_counts: dict
+    pressure_range: tuple
+    wall_time: float
+    cells_per_second: float
+    converged: bool = True
+
+
+def _field(grid: GridData, name: str | None, what: str):
+    if name is None:
+        return None
+    if name not in grid.cell_fields:
+        raise ValueError(f"{grid.path}: cell field {name!r} ({what}) is missing; available fields: "
+                         f"{sorted(grid.cell_fields)}")
+    return grid.cell_fields[name]
+
+
+def run_grid(law_path, grid_path, out=None, *, total_stress="total_stress", pore_pressure="pore_pressure",
+             hydrate_saturation=None, solid_fraction=None, density=None, density_spec=None, chunk=None,
+             scheduler=None, flag_invalid=False, law_type=None) -> GridResult:
+    """Read LAW.json and GRID, evaluate every cell, write the grid with the results (see module docstring).
+
+    Parameters
+    ----------
+    law_path, grid_path : str or Path
+        Law JSON and grid file.
+    out : str or Path, optional
+        Output file; default ``<grid stem>_moduli<suffix>`` next to the grid.
+    total_stress, pore_pressure : str
+        Names of the mean total stress [Pa] and pore pressure [Pa] cell fields.
+    hydrate_saturation, solid_fraction, density : str, optional
+        Names of the S_h [-], solid fraction [-] and bulk density [kg/m^3] cell fields.
+    density_spec : DensitySpec, optional
+        Densities [kg/m^3] for the computed bulk density.
+    chunk : int, optional
+        Cells per chunk [-].
+    scheduler : str, optional
+        Dask scheduler address.
+    flag_invalid : bool
+        Flag broken input cells instead of raising.
+    law_type : type, optional
+        Class whose ``from_json`` reads a plain law (default ``emt.ElasticLaw``).
+    """
+    t0 = time.perf_counter()
+    law = load_law(Path(law_path).read_text(), law_type=law_type)
+    grid = read_grid(grid_path)
+    out = Path(out) if out is not None else Path(grid_path).with_name(
+        f"{Path(grid_path).stem}_moduli{Path(grid_path).suffix}")
+    try:
+        inputs = dict(total=_field(grid, total_stress, "total stress"), pore=_field(grid, pore_pressure, "pore pressure"),
+                      sat=_field(grid, hydrate_saturation, "hydrate saturation"),
+                      solid=_field(grid, solid_fraction, "solid fraction"), dens=_field(grid, density, "density"))
+        if grid.kind == "hdf5":
+            counts = _stream_hdf5(law, grid, out, inputs, chunk, scheduler, flag_invalid, density_spec)
+        else:
+            cells = evaluate_cells(law, inputs["total"], inputs["pore"], inputs["sat"], solid_fraction=inputs["solid"],
+                                   density=inputs["dens"], density_spec=density_spec, chunk=chunk,
+                                   scheduler=scheduler, flag_invalid=flag_invalid)
+            write_grid(grid, out, {name: cells.field(name) for name in OUTPUT_FIELDS})
+            counts = cells.flag_counts
+    finally:
+        if grid.kind == "hdf5":
+            grid.mesh.close()
+    wall = time.perf_counter() - t0
+    return GridResult(out=out, n_cells=grid.n_cells, flag_counts=counts, pressure_range=tuple(law.pressure_range),
+                      wall_time=wall, cells_per_second=grid.n_cells / wall if wall > 0 else float("inf"))
+
+
+def _stream_hdf5(law, grid, out, inputs, chunk, scheduler, flag_invalid, density_spec) -> dict:
+    """Disk-to-disk evaluation of an HDF5 grid: input datasets are copied, results stored chunk by chunk."""
+    import dask.array as da
+    import h5py
+
+    n = grid.n_cells
+    chunk = int(chunk) if chunk else max(1, min(n, 1_000_000))
+    lazy_in = {k: (da.from_array(v, chunks=chunk) if v is not None else None) for k, v in inputs.items()}
+    table = _lazy_table(law, lazy_in["total"], lazy_in["pore"], lazy_in["sat"], lazy_in["solid"], lazy_in["dens"],
+                        chunk=chunk, density_spec=density_spec)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=out.suffix)
+    os.close(fd)
+    try:
+        with h5py.File(tmp, "w") as fo:
+            for name, ds in grid.cell_fields.items():
+                if name not in OUTPUT_FIELDS:
+                    grid.mesh.copy(ds, fo, name=name)
+            targets = []
+            for k, name in enumerate(OUTPUT_FIELDS):
+                dtype = np.int64 if name == "emtcal_flag" else float
+                targets.append(fo.create_dataset(name, shape=(n,), dtype=dtype, chunks=(min(chunk, n),)))
+            sources = [table[:, k] if OUTPUT_FIELDS[k] != "emtcal_flag" else table[:, k].astype(np.int64)
+                       for k in range(len(OUTPUT_FIELDS))]
+            if scheduler is None:
+                da.store(sources, targets, lock=True, scheduler="threads")
+            else:
+                # h5py datasets cannot travel to workers: compute chunk results there, write here.
+                from distributed import Client
+
+                with Client(scheduler, set_as_default=False) as client:
+                    for start in range(0, n, chunk):
+                        block = client.compute(table[start:start + chunk]).result()
+                        for k, tgt in enumerate(targets):
+                            tgt[start:start + chunk] = block[:, k]
+            # flag counts, streamed back from the written flag dataset
+            counts = {name: 0 for name in list(FLAG_NAMES.values()) + ["flagged"]}
+            first_bad = None
+            for start in range(0, n, chunk):
+                f = targets[-1][start:start + chunk]
+                for key, val in count_flags(f).items():
+                    counts[key] += val
+                bad = np.flatnonzero(f & INVALID_INPUT_BITS)
+                if first_bad is None and bad.size:
+                    first_bad = start + int(bad[0])
+            if first_bad is not None and not flag_invalid:
+                i = first_bad
+                vals = {k: float(v[i]) for k, v in inputs.items() if v is not None}
+                raise ValueError(f"cell {i} has broken input {vals} (NaN/inf, or hydrate saturation outside the "
+                                 "allowed range [0, 1]); use --flag-invalid to flag such cells instead")
+        os.replace(tmp, out)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return counts
+
+
+# ----------------------------------------------------------------------------------------------- CLI
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="emtcal grid",
+        description="Fill reservoir grid blocks with elastic moduli: K, G, V_P, V_S per cell from a calibrated "
+                    "elastic law at the cell's effective stress p' = p - u. Cells outside the law's calibrated "
+                    "range are flagged (field emtcal_flag; K, G, V_P, V_S = NaN) and counted, never extrapolated.",
+    )
+    p.add_argument("law", metavar="LAW.json", help="emt.ElasticLaw JSON or a hydrate law table JSON")
+    p.add_argument("grid", metavar="GRID", help="grid file: any meshio format, CSV with a header row, or HDF5 "
+                                                "(.h5/.hdf5, one 1-D dataset per cell field; streamed)")
+    p.add_argument("--out", metavar="FILE", help="output grid (default: GRID stem + '_moduli')")
+    p.add_argument("--total-stress", default="total_stress", metavar="NAME",
+                   help="cell field of mean total stress, compression positive [Pa] (default: total_stress)")
+    p.add_argument("--pore-pressure", default="pore_pressure", metavar="NAME",
+                   help="cell field of pore pressure [Pa] (default: pore_pressure)")
+    p.add_argument("--hydrate-saturation", metavar="NAME",
+                   help="cell field of hydrate saturation S_h [-] in [0, 1] (needs a hydrate law table)")
+    p.add_argument("--solid-fraction", metavar="NAME", help="cell field of frame solid fraction [-] for the density")
+    p.add_argument("--density", metavar="NAME", help="cell field of bulk density [kg/m^3] (overrides computed)")
+    p.add_argument("--grain-density", type=float, default=DensitySpec.grain_density,
+                   help="sediment grain density [kg/m^3] (default: quartz)")
+    p.add_argument("--water-density", type=float, default=DensitySpec.water_density, help="water density [kg/m^3]")
+    p.add_argument("--hydrate-density", type=float, default=DensitySpec.hydrate_density,
+                   help="hydrate density [kg/m^3]")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler address (default: local threads)")
+    p.add_argument("--chunk", type=int, metavar="N", help="cells per chunk (default: 1000000)")
+    p.add_argument("--flag-invalid", action="store_true",
+                   help="flag cells with NaN/inf input or S_h outside [0, 1] instead of failing")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``emtcal grid`` entry point; returns the exit status (0 ok, 2 bad input).
+
+    Prints one JSON line: output path, cell count, flag counts, calibrated range and throughput.
+    """
+    args = _parser().parse_args(argv)
+    try:
+        spec = DensitySpec(args.grain_density, args.hydrate_density, args.water_density)
+        res = run_grid(args.law, args.grid, args.out, total_stress=args.total_stress,
+                       pore_pressure=args.pore_pressure, hydrate_saturation=args.hydrate_saturation,
+                       solid_fraction=args.solid_fraction, density=args.density, density_spec=spec,
+                       chunk=args.chunk, scheduler=args.scheduler, flag_invalid=args.flag_invalid)
+    except (ValueError, OSError) as exc:
+        print(f"emtcal grid: error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps({"out": str(res.out), "cells": res.n_cells, "flagged": res.flag_counts["flagged"],
+                      "flag_counts": res.flag_counts, "pressure_range_pa": list(res.pressure_range),
+                      "wall_time_s": round(res.wall_time, 4), "cells_per_s": round(res.cells_per_second, 1)}))
+    if res.flag_counts["flagged"]:
+        print(f"emtcal grid: {res.flag_counts['flagged']} of {res.n_cells} cells flagged (K, G, V_P, V_S = NaN; "
+              "see field emtcal_flag)", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

@@ -1,0 +1,100 @@
+"""Throughput of ``emtcal grid`` cell evaluation (validation.grid), printed as JSON.
+
+Evaluates 10^7 cells (default) with a calibrated law: in memory (dask threads, chunked) and streamed
+HDF5 -> HDF5 from disk. Prints one JSON object; never passes or fails on time.
+
+    python benchmarks/grid_eval.py [--cells 10000000] [--chunk 1000000] [--no-hdf5]
+
+The law is an ``emt.ElasticLaw`` fitted to Hertz–Mindlin EMT moduli of quartz (emt.hertz_mindlin_moduli)
+when emt provides both; otherwise a Hertzian p^(1/3) power law with the same interface (named in the JSON).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import tempfile
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+import emt
+from validation import grid
+
+
+@dataclass(frozen=True)
+class _HertzianPowerLaw:
+    """K, G proportional to p^(1/3) (the Hertzian scaling of S4 eqs. 30-31), reference values at 1 MPa."""
+
+    bulk_ref: float = 200e6
+    shear_ref: float = 150e6
+    pressure_ref: float = 1e6
+    pressure_range: tuple = (1e4, 1e8)
+
+    def __call__(self, pressure, solid_fraction=None, coordination=None):
+        s = np.cbrt(np.asarray(pressure, float) / self.pressure_ref)
+        return emt.Moduli(self.bulk_ref * s, self.shear_ref * s)
+
+    def solid_fraction(self, pressure):
+        return np.full(np.shape(pressure), 0.62)
+
+
+def _law():
+    if hasattr(emt, "ElasticLaw") and hasattr(emt, "hertz_mindlin_moduli"):
+        try:
+            p = np.geomspace(1e4, 1e8, 25)
+            phi = 0.62 + 0.01 * np.log10(p / 1e6)
+            z = 6.0 + np.cbrt(p / 0.06e6)           # S4 eq. 34
+            m = emt.hertz_mindlin_moduli(emt.QUARTZ, p, phi, z)
+            return emt.ElasticLaw.fit(p, phi, z, m.bulk, m.shear), "emt.ElasticLaw fitted to Hertz-Mindlin (quartz)"
+        except Exception as exc:  # report which law ran, never silently
+            return _HertzianPowerLaw(), f"Hertzian power law (ElasticLaw fit failed: {exc!r})"
+    return _HertzianPowerLaw(), "Hertzian power law stand-in (emt.ElasticLaw not available)"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cells", type=int, default=10_000_000)
+    ap.add_argument("--chunk", type=int, default=1_000_000)
+    ap.add_argument("--no-hdf5", action="store_true")
+    args = ap.parse_args()
+    law, law_name = _law()
+    rng = np.random.default_rng(1)
+    n = args.cells
+    lo, hi = law.pressure_range
+    p_eff = np.exp(rng.uniform(np.log(lo) - 0.1, np.log(hi) + 0.1, n))   # a few cells outside the range
+    pore = rng.uniform(0.0, 2e7, n)
+    total = p_eff + pore
+    out = {"benchmark": "grid_eval", "cells": n, "chunk": args.chunk, "law": law_name,
+           "cpu_count": os.cpu_count(), "python": platform.python_version(),
+           "note": "machine shared with other jobs; timings are indicative"}
+    t0 = time.perf_counter()
+    res = grid.evaluate_cells(law, total, pore, chunk=args.chunk)
+    wall = time.perf_counter() - t0
+    out["in_memory"] = {"wall_time_s": round(wall, 3), "cells_per_s": round(n / wall, 1),
+                        "flagged": res.flag_counts["flagged"]}
+    if not args.no_hdf5:
+        import h5py
+
+        with tempfile.TemporaryDirectory() as tmp:
+            src = os.path.join(tmp, "grid.h5")
+            with h5py.File(src, "w") as fh:
+                fh["total_stress"], fh["pore_pressure"] = total, pore
+            del res
+            law_path = os.path.join(tmp, "law.json")
+            with open(law_path, "w") as fh:
+                fh.write(law.to_json() if hasattr(law, "to_json") else "{}")
+            if hasattr(law, "to_json"):
+                r = grid.run_grid(law_path, src, os.path.join(tmp, "out.h5"), chunk=args.chunk)
+                out["hdf5_stream"] = {"wall_time_s": round(r.wall_time, 3), "cells_per_s": round(r.cells_per_second, 1),
+                                      "flagged": r.flag_counts["flagged"]}
+            else:
+                out["hdf5_stream"] = "skipped: the stand-in law has no JSON form"
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,396 @@
+"""The calibrated elastic law K(p, phi, Z), G(p, phi, Z) with state relations Z(p), phi(p).
+
+Functional form (what is fitted, and why)
+-----------------------------------------
+Moduli: the affine Hertz–Mindlin EMT form times a correction in the coordination number,
+
+.. math::
+
+    K = A_K\\, (\\phi Z)^{2/3} p^{1/3}\\, c_K(Z), \\qquad G = A_G\\, (\\phi Z)^{2/3} p^{1/3}\\, c_G(Z),
+
+    A_K = \\left[\\frac{G_g^2}{18\\pi^2(1-\\nu)^2}\\right]^{1/3}, \\qquad
+    A_G = \\frac{3(5-4\\nu)}{5(2-\\nu)} A_K, \\qquad c(Z) = \\sum_{i=0}^{m} c_i\\, (3/Z)^i .
+
+A_K, A_G are the no-slip Hertz–Mindlin prefactors of the law's grain (see :mod:`emt.models`), so
+c_K = c_G = 1 is exactly the EMT and the fitted c(Z) reads directly as "fraction of the affine modulus".
+The p^(1/3) exponent is kept fixed: at fixed structure (Z, phi) both moduli follow p^(1/3) (Hertz; S4 Sec.
+5.2, Magnanimo et al.), and the stronger apparent pressure dependence of real packs enters through Z(p)
+and phi(p). The correction is a polynomial in 3/Z of degree m (default 2) because the pair-fluctuation
+theory of Jenkins et al. (2005) corrects the affine moduli by exactly such a series
+(:func:`emt.pair_fluctuation_factors`), which tends to a constant as Z grows. Being linear in c_i it is
+fitted by weighted linear least squares on relative errors: unique and exact for data of this form.
+
+State relations:
+
+.. math:: Z(p) = Z_0 + (p/p^*)^b \\quad \\text{(S4 eq. 34; Makse et al. 2004)}, \\qquad
+          \\phi(p) = \\phi_0 + c_\\phi\\, p^{2/3}
+
+The phi(p) form is the Hertz scaling of the volumetric strain of a pack of fixed structure
+(delta/d ~ p^(2/3), S4 eq. 29); it is linear in (phi_0, c_phi). Z(p) is fitted by nonlinear least squares
+on relative errors (Z_0 scanned, then all three polished).
+
+The law is an explicit hypoelastic (tangent) law: it gives tangent moduli at a state and their pressure
+derivatives; it is not derived from an energy (cf. Houlsby, Amorosi & Rojas 2005 for a hyperelastic one).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from scipy import optimize
+
+from emt._checks import as_float_array, check_coordination, check_pressure, check_solid_fraction, scalar_or_array
+from emt.grains import GLASS, Grain, Moduli
+
+__all__ = ["LawResiduals", "ElasticLaw", "emt_prefactors"]
+
+_JSON_FORMAT = "emtcal.ElasticLaw/1"
+
+
+def emt_prefactors(grain: Grain) -> tuple[float, float]:
+    """No-slip Hertz–Mindlin prefactors (A_K, A_G) [Pa^(2/3)] with K = A_K (phi Z)^(2/3) p^(1/3).
+
+    .. math:: A_K = [G_g^2 / (18 \\pi^2 (1-\\nu)^2)]^{1/3}, \\quad A_G = 3 (5-4\\nu) A_K / (5 (2-\\nu))
+
+    >>> from emt import GLASS
+    >>> ak, ag = emt_prefactors(GLASS)
+    >>> print(f"{ak:.6e} {ag:.6e}")
+    1.948414e+06 2.727780e+06
+    """
+    nu, g = grain.poisson_ratio, grain.shear_modulus
+    ak = float(np.cbrt(g * g / (18.0 * np.pi**2 * (1.0 - nu) ** 2)))
+    return ak, 3.0 * (5.0 - 4.0 * nu) / (5.0 * (2.0 - nu)) * ak
+
+
+def _poly(coefficients, x):
+    """Horner evaluation of sum c_i x^i."""
+    out = np.full_like(x, coefficients[-1]) if np.ndim(x) else coefficients[-1]
+    for c in coefficients[-2::-1]:
+        out = out * x + c
+    return out
+
+
+def _poly_derivative(coefficients, x):
+    """d/dx of sum c_i x^i."""
+    deriv = [i * c for i, c in enumerate(coefficients)][1:]
+    if not deriv:
+        return np.zeros_like(x) if np.ndim(x) else 0.0
+    return _poly(deriv, x)
+
+
+@dataclass(frozen=True)
+class LawResiduals:
+    """Fit quality of an :class:`ElasticLaw` on its calibration data (relative errors, model/data - 1).
+
+    Attributes
+    ----------
+    bulk_rms, shear_rms, coordination_rms, solid_fraction_rms : float
+        Root-mean-square relative residual [-] of K, G, Z(p) and phi(p).
+    bulk_max, shear_max : float
+        Largest absolute relative residual of K and G [-].
+    points : int
+        Number of calibration points.
+    """
+
+    bulk_rms: float
+    shear_rms: float
+    coordination_rms: float
+    solid_fraction_rms: float
+    bulk_max: float
+    shear_max: float
+    points: int
+
+
+@dataclass(frozen=True)
+class ElasticLaw:
+    """Calibrated tangent elastic law of a granular soil (see the module docstring for the form).
+
+    Parameters
+    ----------
+    grain : Grain
+        Grain material; sets the EMT prefactors A_K, A_G [Pa^(2/3)].
+    bulk_coefficients : tuple of float
+        c_i of c_K(Z) = sum c_i (3/Z)^i [-].
+    shear_coefficients : tuple of float
+        c_i of c_G(Z) [-].
+    coordination_offset : float
+        Z_0 of Z(p) [-].
+    coordination_pressure : float
+        p* of Z(p) [Pa], > 0.
+    coordination_exponent : float
+        b of Z(p) [-].
+    solid_fraction_offset : float
+        phi_0 of phi(p) [-].
+    solid_fraction_coefficient : float
+        c_phi of phi(p) [Pa^(-2/3)].
+    pressure_range : tuple of float
+        (min, max) calibrated pressure [Pa]; see :meth:`in_range`.
+    residuals : LawResiduals or None
+        Fit residuals (None for a law built by hand).
+
+    Examples
+    --------
+    >>> from emt import GLASS
+    >>> law = ElasticLaw.hertz_mindlin(GLASS)            # EMT with Makse et al. (2004) Z(p)
+    >>> m = law(1e6, solid_fraction=0.64, coordination=6.0)
+    >>> print(f"{m.bulk:.6e} {m.shear:.6e}")
+    4.777882e+08 6.689035e+08
+    """
+
+    grain: Grain
+    bulk_coefficients: tuple
+    shear_coefficients: tuple
+    coordination_offset: float
+    coordination_pressure: float
+    coordination_exponent: float
+    solid_fraction_offset: float
+    solid_fraction_coefficient: float
+    pressure_range: tuple
+    residuals: LawResiduals | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "bulk_coefficients", tuple(float(c) for c in self.bulk_coefficients))
+        object.__setattr__(self, "shear_coefficients", tuple(float(c) for c in self.shear_coefficients))
+        object.__setattr__(self, "pressure_range", tuple(float(c) for c in self.pressure_range))
+        if not self.bulk_coefficients or not self.shear_coefficients:
+            raise ValueError("bulk_coefficients and shear_coefficients must not be empty")
+        if not self.coordination_pressure > 0.0:
+            raise ValueError(f"coordination_pressure = {self.coordination_pressure!r} must be > 0 [Pa]")
+        lo, hi = self.pressure_range
+        if not (0.0 <= lo <= hi):
+            raise ValueError(f"pressure_range = {self.pressure_range!r} must satisfy 0 <= min <= max [Pa]")
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def hertz_mindlin(cls, grain: Grain, coordination_offset: float = 6.0, coordination_pressure: float = 6e4,
+                      coordination_exponent: float = 1.0 / 3.0, solid_fraction_offset: float = 0.64,
+                      solid_fraction_coefficient: float = 0.0,
+                      pressure_range: tuple = (1e3, 1e8)) -> "ElasticLaw":
+        """Uncalibrated law: no-slip Hertz–Mindlin EMT (c_K = c_G = 1) with the Z(p) of S4 eq. 34.
+
+        Defaults: Z = 6 + (p / 0.06 MPa)^(1/3) (Makse et al. 2004, Phys. Rev. E 70, 061302; S4 eq. 34),
+        phi = 0.64 [-] constant, pressure range 1 kPa–100 MPa [Pa] (nominal, not calibrated).
+        """
+        return cls(grain, (1.0,), (1.0,), coordination_offset, coordination_pressure, coordination_exponent,
+                   solid_fraction_offset, solid_fraction_coefficient, pressure_range, None)
+
+    @classmethod
+    def fit(cls, pressure, solid_fraction, coordination, bulk, shear, grain: Grain = GLASS,
+            degree: int = 2) -> "ElasticLaw":
+        """Fit the law to pack results (arrays of equal length, one entry per relaxed pack).
+
+        Parameters
+        ----------
+        pressure : array_like
+            Mean stress of each pack, compression positive [Pa], > 0.
+        solid_fraction : array_like
+            Solid fraction [-], in (0, 1).
+        coordination : array_like
+            Mean (mechanical) coordination [-], > 0.
+        bulk, shear : array_like
+            Measured moduli [Pa], > 0.
+        grain : Grain
+            Grain material of the packs (default :data:`emt.GLASS`).
+        degree : int
+            Degree m of the polynomial c(Z) in 3/Z (0 = constant factor), >= 0.
+
+        Returns
+        -------
+        ElasticLaw
+            With ``residuals`` filled and ``pressure_range`` the min/max of ``pressure``.
+
+        Raises
+        ------
+        ValueError
+            On bad input, too few points (need >= max(degree + 1, 3)) or fewer than 3 distinct pressures.
+        """
+        p = as_float_array("pressure", pressure).ravel()
+        arrays = [p]
+        for name, value in (("solid_fraction", solid_fraction), ("coordination", coordination),
+                            ("bulk", bulk), ("shear", shear)):
+            a = as_float_array(name, value).ravel()
+            if a.shape != p.shape:
+                raise ValueError(f"{name} has {a.size} entries but pressure has {p.size}")
+            arrays.append(a)
+        p, phi, z, k, g = arrays
+        if not (isinstance(degree, (int, np.integer)) and degree >= 0):
+            raise ValueError(f"degree = {degree!r} must be an integer >= 0")
+        need = max(degree + 1, 3)
+        if p.size < need:
+            raise ValueError(f"need at least {need} calibration points, got {p.size}")
+        if np.any(p <= 0):
+            raise ValueError(f"pressure = {float(p[p <= 0][0])!r} must be > 0 [Pa] for calibration")
+        check_solid_fraction(phi)
+        check_coordination(z)
+        for name, a in (("bulk", k), ("shear", g)):
+            if np.any(a <= 0):
+                raise ValueError(f"{name} = {float(a[a <= 0][0])!r} must be > 0 [Pa]")
+        if np.unique(p).size < 3:
+            raise ValueError("need at least 3 distinct pressures to fit Z(p)")
+
+        ak, ag = emt_prefactors(grain)
+        base = np.cbrt((phi * z) ** 2 * p)
+        x = 3.0 / z
+        vander = np.vander(x, degree + 1, increasing=True)
+
+        def fit_factor(ratio):
+            # minimise sum ((V c - r) / r)^2: rows scaled by 1/r.
+            coef, *_ = np.linalg.lstsq(vander / ratio[:, None], np.ones_like(ratio), rcond=None)
+            return tuple(float(c) for c in coef)
+
+        ck = fit_factor(k / (ak * base))
+        cg = fit_factor(g / (ag * base))
+
+        z0, pstar, b = _fit_coordination(p, z)
+        design = np.column_stack([np.ones_like(p), np.cbrt(p) ** 2])
+        (phi0, cphi), *_ = np.linalg.lstsq(design, phi, rcond=None)
+
+        law = cls(grain, ck, cg, z0, pstar, b, float(phi0), float(cphi), (float(p.min()), float(p.max())))
+        m = law(p, solid_fraction=phi, coordination=z)
+        rk = m.bulk / k - 1.0
+        rg = m.shear / g - 1.0
+        rz = law.coordination(p) / z - 1.0
+        rphi = law.solid_fraction(p) / phi - 1.0
+        rms = lambda r: float(np.sqrt(np.mean(r * r)))  # noqa: E731
+        residuals = LawResiduals(rms(rk), rms(rg), rms(rz), rms(rphi), float(np.max(np.abs(rk))),
+                                 float(np.max(np.abs(rg))), int(p.size))
+        return cls(grain, ck, cg, z0, pstar, b, float(phi0), float(cphi), law.pressure_range, residuals)
+
+    # ------------------------------------------------------------------ state relations
+    def coordination(self, pressure):
+        """Z(p) = Z_0 + (p/p*)^b [-] for pressure [Pa] >= 0 (S4 eq. 34 form)."""
+        p = check_pressure(pressure)
+        return scalar_or_array(self.coordination_offset + (p / self.coordination_pressure) ** self.coordination_exponent)
+
+    def solid_fraction(self, pressure):
+        """phi(p) = phi_0 + c_phi p^(2/3) [-] for pressure [Pa] >= 0."""
+        p = check_pressure(pressure)
+        return scalar_or_array(self.solid_fraction_offset + self.solid_fraction_coefficient * np.cbrt(p) ** 2)
+
+    def in_range(self, pressure):
+        """True where pressure [Pa] lies inside the calibrated ``pressure_range`` (bool, same shape)."""
+        p = np.asarray(pressure, dtype=float)
+        lo, hi = self.pressure_range
+        return scalar_or_array((p >= lo) & (p <= hi))
+
+    # ------------------------------------------------------------------ evaluation
+    def __call__(self, pressure, solid_fraction=None, coordination=None) -> Moduli:
+        """Tangent moduli [Pa] at pressure [Pa] (>= 0); solid_fraction [-] and coordination [-] default to
+        the state relations phi(p), Z(p). Vectorised; use :meth:`in_range` to flag extrapolation."""
+        p = check_pressure(pressure)
+        z = self.coordination(p) if coordination is None else check_coordination(coordination)
+        phi = self.solid_fraction(p) if solid_fraction is None else check_solid_fraction(solid_fraction)
+        ak, ag = emt_prefactors(self.grain)
+        pz = phi * z
+        base = np.cbrt(pz * pz * p)
+        x = 3.0 / z
+        return Moduli(ak * base * _poly(self.bulk_coefficients, x), ag * base * _poly(self.shear_coefficients, x))
+
+    def derivative(self, pressure) -> Moduli:
+        """dK/dp and dG/dp [Pa/Pa] along the state relations phi(p), Z(p).
+
+        .. math::
+
+            \\frac{dK}{dp} = \\frac{A_K (\\phi Z)^{2/3} p^{1/3}}{p} \\Big[ c_K(Z)\\big(\\tfrac13
+                + \\tfrac23 (\\tfrac{p\\phi'}{\\phi} + \\tfrac{p Z'}{Z})\\big) + c_K'(Z)\\, p Z' \\Big],
+            \\quad p Z' = b (Z - Z_0), \\quad p \\phi' = \\tfrac23 (\\phi - \\phi_0)
+
+        and likewise for G. Diverges like p^(-2/3) as p -> 0 (returns inf at p = 0).
+
+        Parameters
+        ----------
+        pressure : float or ndarray
+            Mean stress, compression positive [Pa], >= 0.
+        """
+        p = check_pressure(pressure)
+        z = self.coordination(p)
+        phi = self.solid_fraction(p)
+        ak, ag = emt_prefactors(self.grain)
+        pz = phi * z
+        with np.errstate(divide="ignore", invalid="ignore"):
+            scale = np.cbrt(pz * pz * p) / p
+            scale = np.where(p == 0.0, np.inf, scale)
+        pzp = self.coordination_exponent * (z - self.coordination_offset)        # p dZ/dp
+        pphip = (2.0 / 3.0) * (phi - self.solid_fraction_offset)                # p dphi/dp
+        log_term = 1.0 / 3.0 + (2.0 / 3.0) * (pphip / phi + pzp / z)
+        x = 3.0 / z
+        dx_dz = -x / z
+
+        def d(coefs, a):
+            return a * scale * (_poly(coefs, x) * log_term + _poly_derivative(coefs, x) * dx_dz * pzp)
+
+        return Moduli(d(self.bulk_coefficients, ak), d(self.shear_coefficients, ag))
+
+    # ------------------------------------------------------------------ serialisation
+    def to_json(self) -> str:
+        """JSON text of the law; floats are written with ``repr`` so :meth:`from_json` is exact."""
+        data = {
+            "format": _JSON_FORMAT,
+            "grain": asdict(self.grain),
+            "bulk_coefficients": list(self.bulk_coefficients),
+            "shear_coefficients": list(self.shear_coefficients),
+            "coordination_offset": self.coordination_offset,
+            "coordination_pressure": self.coordination_pressure,
+            "coordination_exponent": self.coordination_exponent,
+            "solid_fraction_offset": self.solid_fraction_offset,
+            "solid_fraction_coefficient": self.solid_fraction_coefficient,
+            "pressure_range": list(self.pressure_range),
+            "residuals": None if self.residuals is None else asdict(self.residuals),
+        }
+        return json.dumps(data, indent=2, allow_nan=False)
+
+    @classmethod
+    def from_json(cls, text: str) -> "ElasticLaw":
+        """Rebuild a law written by :meth:`to_json` (raises ``ValueError`` on another format)."""
+        data = json.loads(text)
+        if data.get("format") != _JSON_FORMAT:
+            raise ValueError(f"format = {data.get('format')!r} is not {_JSON_FORMAT!r}")
+        res = data["residuals"]
+        return cls(
+            grain=Grain(**data["grain"]),
+            bulk_coefficients=tuple(data["bulk_coefficients"]),
+            shear_coefficients=tuple(data["shear_coefficients"]),
+            coordination_offset=data["coordination_offset"],
+            coordination_pressure=data["coordination_pressure"],
+            coordination_exponent=data["coordination_exponent"],
+            solid_fraction_offset=data["solid_fraction_offset"],
+            solid_fraction_coefficient=data["solid_fraction_coefficient"],
+            pressure_range=tuple(data["pressure_range"]),
+            residuals=None if res is None else LawResiduals(**res),
+        )
+
+
+def _fit_coordination(p: np.ndarray, z: np.ndarray) -> tuple[float, float, float]:
+    """Least-squares (relative) fit of Z = Z0 + (p/p*)^b; returns (Z0, p*, b)."""
+    zmin = float(z.min())
+    logp = np.log(p)
+
+    def inner(z0):
+        y = np.log(np.maximum(z - z0, 1e-300))
+        slope, intercept = np.polyfit(logp, y, 1)
+        b = slope
+        pstar = np.exp(-intercept / b) if b != 0 else 1.0
+        return b, pstar
+
+    def objective(z0):
+        b, pstar = inner(z0)
+        model = z0 + np.exp(b * (logp - np.log(pstar)))
+        return float(np.sum((model / z - 1.0) ** 2))
+
+    upper = zmin - 1e-9 * max(zmin, 1.0)
+    candidates = np.linspace(0.0, upper, 41)
+    values = [objective(c) for c in candidates]
+    z0 = float(candidates[int(np.argmin(values))])
+    b, pstar = inner(z0)
+    if not (b > 0 and np.isfinite(pstar)):
+        raise ValueError("coordination does not increase with pressure; cannot fit Z(p) = Z0 + (p/p*)^b")
+
+    def resid(theta):
+        z0_, logps, b_ = theta
+        return (z0_ + np.exp(b_ * (logp - logps))) / z - 1.0
+
+    sol = optimize.least_squares(resid, [z0, np.log(pstar), b], method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
+    z0_, logps, b_ = sol.x
+    return float(z0_), float(np.exp(logps)), float(b_)

@@ -5,8 +5,7 @@ HDF5 -> HDF5 from disk. Prints one JSON object; never passes or fails on time.
 
     python benchmarks/grid_eval.py [--cells 10000000] [--chunk 1000000] [--no-hdf5]
 
-The law is an ``emt.ElasticLaw`` fitted to Hertz–Mindlin EMT moduli of quartz (emt.hertz_mindlin_moduli)
-when emt provides both; otherwise a Hertzian p^(1/3) power law with the same interface (named in the JSON).
+The law is ``emt.ElasticLaw.hertz_mindlin(emt.QUARTZ)`` (same evaluation cost as a fitted law).
 """
 
 from __future__ import annotations
@@ -17,42 +16,17 @@ import os
 import platform
 import tempfile
 import time
-from dataclasses import dataclass
-
 import numpy as np
 
 import emt
 from validation import grid
 
 
-@dataclass(frozen=True)
-class _HertzianPowerLaw:
-    """K, G proportional to p^(1/3) (the Hertzian scaling of S4 eqs. 30-31), reference values at 1 MPa."""
-
-    bulk_ref: float = 200e6
-    shear_ref: float = 150e6
-    pressure_ref: float = 1e6
-    pressure_range: tuple = (1e4, 1e8)
-
-    def __call__(self, pressure, solid_fraction=None, coordination=None):
-        s = np.cbrt(np.asarray(pressure, float) / self.pressure_ref)
-        return emt.Moduli(self.bulk_ref * s, self.shear_ref * s)
-
-    def solid_fraction(self, pressure):
-        return np.full(np.shape(pressure), 0.62)
-
-
 def _law():
-    if hasattr(emt, "ElasticLaw") and hasattr(emt, "hertz_mindlin_moduli"):
-        try:
-            p = np.geomspace(1e4, 1e8, 25)
-            phi = 0.62 + 0.01 * np.log10(p / 1e6)
-            z = 6.0 + np.cbrt(p / 0.06e6)           # S4 eq. 34
-            m = emt.hertz_mindlin_moduli(emt.QUARTZ, p, phi, z)
-            return emt.ElasticLaw.fit(p, phi, z, m.bulk, m.shear), "emt.ElasticLaw fitted to Hertz-Mindlin (quartz)"
-        except Exception as exc:  # report which law ran, never silently
-            return _HertzianPowerLaw(), f"Hertzian power law (ElasticLaw fit failed: {exc!r})"
-    return _HertzianPowerLaw(), "Hertzian power law stand-in (emt.ElasticLaw not available)"
+    """Uncalibrated no-slip Hertz-Mindlin EMT law of quartz (emt.ElasticLaw.hertz_mindlin), 10 kPa-100 MPa."""
+    law = emt.ElasticLaw.hertz_mindlin(emt.QUARTZ, solid_fraction_offset=0.6, solid_fraction_coefficient=1e-6,
+                                       pressure_range=(1e4, 1e8))
+    return law, "emt.ElasticLaw.hertz_mindlin(QUARTZ), Z(p) of S4 eq. 34"
 
 
 def main() -> None:
@@ -86,13 +60,10 @@ def main() -> None:
             del res
             law_path = os.path.join(tmp, "law.json")
             with open(law_path, "w") as fh:
-                fh.write(law.to_json() if hasattr(law, "to_json") else "{}")
-            if hasattr(law, "to_json"):
-                r = grid.run_grid(law_path, src, os.path.join(tmp, "out.h5"), chunk=args.chunk)
-                out["hdf5_stream"] = {"wall_time_s": round(r.wall_time, 3), "cells_per_s": round(r.cells_per_second, 1),
-                                      "flagged": r.flag_counts["flagged"]}
-            else:
-                out["hdf5_stream"] = "skipped: the stand-in law has no JSON form"
+                fh.write(law.to_json())
+            r = grid.run_grid(law_path, src, os.path.join(tmp, "out.h5"), chunk=args.chunk)
+            out["hdf5_stream"] = {"wall_time_s": round(r.wall_time, 3), "cells_per_s": round(r.cells_per_second, 1),
+                                  "flagged": r.flag_counts["flagged"]}
     print(json.dumps(out))
 
 

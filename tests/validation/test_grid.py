@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import dataclass
+import dataclasses
 
 import numpy as np
 import pytest
@@ -16,47 +16,15 @@ from validation import grid
 ROUND_OFF = 1e-12
 
 
-@dataclass(frozen=True)
-class PowerLawStandIn:
-    """Minimal stand-in with the ElasticLaw interface used by validation.grid (Hertzian p^(1/3) scaling).
-
-    K = K0 (p/p0)^(1/3), G = G0 (p/p0)^(1/3), phi(p) = phi0 + 0.01 log10(p/p0).
-    """
-
-    bulk_ref: float = 200e6
-    shear_ref: float = 150e6
-    pressure_ref: float = 1e6
-    solid_fraction_ref: float = 0.62
-    low: float = 1e4
-    high: float = 1e8
-
-    @property
-    def pressure_range(self):
-        return (self.low, self.high)
-
-    def __call__(self, pressure, solid_fraction=None, coordination=None):
-        s = (np.asarray(pressure, float) / self.pressure_ref) ** (1 / 3)
-        return emt.Moduli(self.bulk_ref * s, self.shear_ref * s)
-
-    def solid_fraction(self, pressure):
-        return self.solid_fraction_ref + 0.01 * np.log10(np.asarray(pressure, float) / self.pressure_ref)
-
-    def to_json(self):
-        return json.dumps({"kind": "stand-in", **self.__dict__})
-
-    @classmethod
-    def from_json(cls, text):
-        d = json.loads(text)
-        d.pop("kind")
-        return cls(**d)
-
-
 def _law():
-    return PowerLawStandIn()
+    """A real emt.ElasticLaw: Hertz-Mindlin EMT of quartz, phi(p) = 0.6 + 1e-6 p^(2/3), calibrated 10 kPa-100 MPa."""
+    return emt.ElasticLaw.hertz_mindlin(emt.QUARTZ, solid_fraction_offset=0.6, solid_fraction_coefficient=1e-6,
+                                        pressure_range=(1e4, 1e8))
 
 
 def _table():
-    return grid.HydrateLawTable((0.0, 0.4), (PowerLawStandIn(), PowerLawStandIn(bulk_ref=400e6, shear_ref=300e6)))
+    stiffer = dataclasses.replace(_law(), bulk_coefficients=(2.0,), shear_coefficients=(1.5,))
+    return grid.HydrateLawTable((0.0, 0.4), (_law(), stiffer))
 
 
 def _cells(n=50, seed=3):
@@ -168,7 +136,7 @@ def test_table_interpolates_linearly_between_nodes():
 
 def test_table_json_round_trip():
     table = _table()
-    back = grid.HydrateLawTable.from_json(table.to_json(), law_type=PowerLawStandIn)
+    back = grid.HydrateLawTable.from_json(table.to_json())
     assert back == table
 
 
@@ -206,7 +174,7 @@ def _write_law(tmp_path, law):
 def test_csv_round_trip_adds_fields(tmp_path):
     total, pore = _cells(20)
     _write_csv(tmp_path / "g.csv", total, pore)
-    res = grid.run_grid(_write_law(tmp_path, _law()), tmp_path / "g.csv", tmp_path / "o.csv", law_type=PowerLawStandIn)
+    res = grid.run_grid(_write_law(tmp_path, _law()), tmp_path / "g.csv", tmp_path / "o.csv")
     out = grid.read_grid(res.out)
     np.testing.assert_allclose(out.cell_fields["bulk_modulus"], _law()(total - pore).bulk, rtol=ROUND_OFF)
     np.testing.assert_array_equal(out.cell_fields["total_stress"], total)
@@ -226,7 +194,7 @@ def _tet_mesh(n_cells, total, pore, sat=None):
 def test_meshio_vtu_round_trip(tmp_path):
     total, pore = _cells(12)
     _tet_mesh(12, total, pore).write(tmp_path / "g.vtu")
-    res = grid.run_grid(_write_law(tmp_path, _law()), tmp_path / "g.vtu", law_type=PowerLawStandIn)
+    res = grid.run_grid(_write_law(tmp_path, _law()), tmp_path / "g.vtu")
     import meshio
 
     mesh = meshio.read(res.out)
@@ -241,7 +209,7 @@ def test_hdf5_stream_equals_in_memory(tmp_path):
     total[5] = 1e9   # an above-range cell
     with h5py.File(tmp_path / "g.h5", "w") as fh:
         fh["total_stress"], fh["pore_pressure"] = total, pore
-    res = grid.run_grid(_write_law(tmp_path, _law()), tmp_path / "g.h5", chunk=10, law_type=PowerLawStandIn)
+    res = grid.run_grid(_write_law(tmp_path, _law()), tmp_path / "g.h5", chunk=10)
     mem = grid.evaluate_cells(_law(), total, pore)
     with h5py.File(res.out, "r") as fh:
         np.testing.assert_array_equal(fh["bulk_modulus"][:], mem.bulk_modulus)
@@ -249,29 +217,26 @@ def test_hdf5_stream_equals_in_memory(tmp_path):
     assert res.flag_counts == mem.flag_counts
 
 
-def test_missing_field_exits_2_naming_it(tmp_path, capsys, monkeypatch):
+def test_missing_field_exits_2_naming_it(tmp_path, capsys):
     total, pore = _cells(5)
     _write_csv(tmp_path / "g.csv", total, pore)
-    monkeypatch.setattr(emt, "ElasticLaw", PowerLawStandIn, raising=False)
     rc = grid.main([str(_write_law(tmp_path, _law())), str(tmp_path / "g.csv"), "--pore-pressure", "u"])
     assert rc == 2 and "cell field 'u' (pore pressure) is missing" in capsys.readouterr().err
 
 
-def test_cli_prints_flag_count(tmp_path, capsys, monkeypatch):
+def test_cli_prints_flag_count(tmp_path, capsys):
     total, pore = _cells(5)
     pore[0] = total[0] + 1.0   # tensile cell
     _write_csv(tmp_path / "g.csv", total, pore)
-    monkeypatch.setattr(emt, "ElasticLaw", PowerLawStandIn, raising=False)
     rc = grid.main([str(_write_law(tmp_path, _law())), str(tmp_path / "g.csv"), "--out", str(tmp_path / "o.csv")])
     report = json.loads(capsys.readouterr().out)
     assert rc == 0 and report["flagged"] == 1 and report["flag_counts"]["tensile"] == 1
 
 
-def test_cli_hydrate_saturation_field(tmp_path, capsys, monkeypatch):
+def test_cli_hydrate_saturation_field(tmp_path, capsys):
     total, pore = _cells(4)
     sat = np.array([0.0, 0.1, 0.2, 0.4])
     _write_csv(tmp_path / "g.csv", total, pore, {"sh": sat})
-    monkeypatch.setattr(emt, "ElasticLaw", PowerLawStandIn, raising=False)
     law_path = tmp_path / "table.json"
     law_path.write_text(_table().to_json())
     rc = grid.main([str(law_path), str(tmp_path / "g.csv"), "--hydrate-saturation", "sh", "--out",
@@ -281,11 +246,10 @@ def test_cli_hydrate_saturation_field(tmp_path, capsys, monkeypatch):
     np.testing.assert_allclose(out["bulk_modulus"], _table()(total - pore, sat).bulk, rtol=ROUND_OFF)
 
 
-def test_failed_run_writes_nothing(tmp_path, monkeypatch):
+def test_failed_run_writes_nothing(tmp_path):
     total, pore = _cells(5)
     pore[1] = np.nan
     _write_csv(tmp_path / "g.csv", total, pore)
-    monkeypatch.setattr(emt, "ElasticLaw", PowerLawStandIn, raising=False)
     rc = grid.main([str(_write_law(tmp_path, _law())), str(tmp_path / "g.csv"), "--out", str(tmp_path / "o.csv")])
     assert rc == 2 and sorted(os.listdir(tmp_path)) == ["g.csv", "law.json"]
 
@@ -298,7 +262,7 @@ def test_hdf5_failed_run_writes_nothing(tmp_path):
     with h5py.File(tmp_path / "g.h5", "w") as fh:
         fh["total_stress"], fh["pore_pressure"] = total, pore
     with pytest.raises(ValueError, match="cell 4 has broken input"):
-        grid.run_grid(_write_law(tmp_path, _law()), tmp_path / "g.h5", law_type=PowerLawStandIn)
+        grid.run_grid(_write_law(tmp_path, _law()), tmp_path / "g.h5")
     assert sorted(os.listdir(tmp_path)) == ["g.h5", "law.json"]
 
 

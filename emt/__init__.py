@@ -6,6 +6,17 @@ Only numpy and scipy are imported here. SI units at every boundary.
 
 from emt import contact
 from emt.grains import GLASS, HYDRATE, QUARTZ, Grain, Moduli
+from emt.empirical import (
+    HARDIN_RICHART_ANGULAR,
+    HARDIN_RICHART_ROUND,
+    PSI,
+    coordination_from_pressure,
+    coordination_from_solid_fraction,
+    hardin_shear_modulus,
+    hardin_void_ratio_function,
+    solid_fraction_from_void_ratio,
+    void_ratio,
+)
 from emt.law import ElasticLaw, LawResiduals, emt_prefactors
 from emt.models import (
     PAIR_FLUCTUATION_MIN_COORDINATION,
@@ -19,6 +30,15 @@ from emt.models import (
     s4_pair_fluctuation_moduli,
     s4_printed_moduli,
     walton_moduli,
+)
+from emt.stress import (
+    bishop_effective_stress,
+    cubic_lattice_shear_modulus,
+    gassmann_bulk_modulus,
+    gassmann_moduli,
+    intergranular_stress,
+    saturated_wave_speeds,
+    terzaghi_effective_stress,
 )
 from emt.tensors import (
     VOIGT_PAIRS,
@@ -46,6 +66,13 @@ __all__ = [
     "VOIGT_PAIRS", "voigt_to_tensor", "tensor_to_voigt", "isotropic_stiffness", "affine_stiffness",
     "lattice_contacts", "lattice_stiffness", "IsotropicAverageResult", "isotropic_moduli", "WaveSpeeds",
     "wave_speeds", "ChristoffelResult", "christoffel_speeds",
+    # empirical
+    "PSI", "HARDIN_RICHART_ROUND", "HARDIN_RICHART_ANGULAR", "void_ratio", "solid_fraction_from_void_ratio",
+    "hardin_void_ratio_function", "hardin_shear_modulus", "coordination_from_pressure",
+    "coordination_from_solid_fraction",
+    # effective stress and fluids
+    "terzaghi_effective_stress", "bishop_effective_stress", "intergranular_stress",
+    "cubic_lattice_shear_modulus", "gassmann_bulk_modulus", "gassmann_moduli", "saturated_wave_speeds",
     # law
     "ElasticLaw", "LawResiduals", "emt_prefactors",
 ]

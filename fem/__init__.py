@@ -1,1 +1,17 @@
-"""fem package."""
+"""fem — scikit-fem soil columns: meshes, forms, geostatic Newton solve, modal analysis, time stepping,
+arrival picking, meshio export and pyvista rendering.
+
+fem imports emt (never pack or validation). SI units at every boundary.
+"""
+
+from fem.laws import ConstantLaw, PoreFluid, PowerLaw, bulk_from_shear, gassmann_bulk_modulus
+from fem.column import STANDARD_GRAVITY, WATER_DENSITY, Column
+from fem.geostatic import GeostaticResult, QuadratureFields, geostatic
+
+__all__ = ["PowerLaw", "ConstantLaw", "PoreFluid", "bulk_from_shear", "gassmann_bulk_modulus",
+           "Column", "STANDARD_GRAVITY", "WATER_DENSITY", "geostatic", "GeostaticResult", "QuadratureFields"]
+from fem.modes import ModesResult, dynamic_operators, modes
+from fem.waves import PICK_RULE, Ricker, WaveResult, propagate, travel_time_integral
+
+__all__ += ["modes", "ModesResult", "dynamic_operators", "Ricker", "propagate", "WaveResult", "PICK_RULE",
+            "travel_time_integral"]

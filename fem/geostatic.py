@@ -1,0 +1,421 @@
+"""Geostatic (self-weight + surcharge) state of a soil column: incremental nonlinear elastic Newton solve.
+
+Formulation — incremental (hypoelastic), not hyperelastic, and why
+------------------------------------------------------------------
+The law gives *tangent* moduli K(p), G(p) measured as small-strain stiffnesses of grain packs. A stored
+energy whose tangent equals an arbitrary pair K(p), G(p) at every stress state does not exist in general:
+hyperelastic pressure-dependent laws (Houlsby, Amorosi & Rojas 2005, Géotechnique 55(5), 383–392, eqs. 9–12)
+reproduce a prescribed G(p) only on the isotropic axis and couple volumetric and shear response off it
+(their tangent depends on the stress ratio q/p), and a constant-Poisson-ratio law with G ∝ p^n is not
+conservative (Zytynski, Randolph, Nova & Wroth 1978, Int. J. Numer. Anal. Meth. Geomech. 2, 87–93). Because
+the column's purpose is to check wave speeds computed from exactly K(p), G(p), we integrate the law
+incrementally, as a hypoelastic rate law, so the small-strain tangent at the geostatic state *is* the law:
+
+.. math::
+
+    \\boldsymbol\\sigma_{n+1} = \\boldsymbol\\sigma_n + K(\\hat p_{n+1})\\,\\Delta\\varepsilon_v\\,\\mathbf I
+        + 2 G(\\hat p_{n+1})\\,\\operatorname{dev}\\Delta\\boldsymbol\\varepsilon, \\qquad
+    p_{n+1} = p_n - K(\\hat p_{n+1})\\,\\Delta\\varepsilon_v, \\qquad \\hat p = \\max(p, p_\\mathrm{min})
+
+(tension-positive stress, compression-positive p = -tr sigma / 3; moduli at the end of the increment:
+backward Euler, solved per quadrature point for p_{n+1}). The load (gravity and surcharge together) is
+applied in ``load_steps`` proportional increments; the result is path dependent as any hypoelastic
+solution is (for the laterally uniform column the stresses are not: they follow from equilibrium and the
+constant-K0 increments). Each increment is solved by Newton's method with the consistent tangent
+
+.. math::
+
+    \\frac{\\partial\\boldsymbol\\sigma}{\\partial\\Delta\\boldsymbol\\varepsilon}
+      = K\\,\\mathbf I\\otimes\\mathbf I + 2G\\,\\mathbb I_\\mathrm{dev}
+      + \\left(K'\\Delta\\varepsilon_v\\mathbf I + 2G'\\operatorname{dev}\\Delta\\boldsymbol\\varepsilon\\right)
+        \\otimes\\left(-\\frac{K}{1 + K'\\Delta\\varepsilon_v}\\mathbf I\\right)
+
+(K' = dK/dp, G' = dG/dp from ``law.derivative``; non-symmetric) and a backtracking line search on the
+residual norm, so convergence is quadratic near the solution. Geometric (initial-stress) stiffness is
+neglected: small strain.
+
+Effective stress (Terzaghi): below the water table the pore pressure is hydrostatic,
+u = rho_f g (depth - water_table); the solve is in effective stress with the buoyant unit weight
+(rho - rho_f) g, and the law is evaluated at the mean effective stress.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse.linalg as spla
+from skfem import BilinearForm, LinearForm
+
+from fem.column import STANDARD_GRAVITY, Column, Discretization
+from fem.laws import gassmann_bulk_modulus
+
+__all__ = ["geostatic", "GeostaticResult", "QuadratureFields", "tangent_moduli", "evaluate_law"]
+
+
+def _ddot(a, b):
+    return np.einsum("ij...,ij...->...", a, b)
+
+
+def _trace(a):
+    return a[0, 0] + a[1, 1] + a[2, 2]
+
+
+def _eye_like(x):
+    e = np.zeros((3, 3) + x.shape)
+    for i in range(3):
+        e[i, i] = 1.0
+    return e
+
+
+def evaluate_law(law, pressure: np.ndarray, derivative: bool = False):
+    """Call ``law`` (or ``law.derivative``) on an array of any shape; returns (bulk, shear) arrays [Pa]."""
+    p = np.asarray(pressure, dtype=float)
+    m = (law.derivative if derivative else law)(p.ravel())
+    return (np.broadcast_to(np.asarray(m.bulk, dtype=float), p.ravel().shape).reshape(p.shape),
+            np.broadcast_to(np.asarray(m.shear, dtype=float), p.ravel().shape).reshape(p.shape))
+
+
+@dataclass(frozen=True, eq=False)
+class QuadratureFields:
+    """Fields at the quadrature points of a column, arrays of shape (n_elements, n_quadrature).
+
+    Attributes
+    ----------
+    stress : ndarray (3, 3, nel, nq)
+        Effective stress tensor, tension positive [Pa].
+    mean_stress : ndarray
+        Mean effective stress p = -tr(sigma)/3, compression positive [Pa].
+    pore_pressure : ndarray
+        Pore pressure u [Pa].
+    bulk, shear : ndarray
+        Drained tangent moduli K(p_hat), G(p_hat) from the law [Pa].
+    bulk_dynamic : ndarray
+        Bulk modulus for waves [Pa]: Gassmann-saturated below the water table if a PoreFluid is given,
+        else the drained K.
+    density : float
+        Mass density [kg/m^3].
+    depth : ndarray
+        Depth of each quadrature point [m].
+    weights : ndarray
+        Quadrature weights times Jacobian [m^dim].
+    """
+
+    stress: np.ndarray
+    mean_stress: np.ndarray
+    pore_pressure: np.ndarray
+    bulk: np.ndarray
+    shear: np.ndarray
+    bulk_dynamic: np.ndarray
+    density: float
+    depth: np.ndarray
+    weights: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class GeostaticResult:
+    """Geostatic state of a column.
+
+    Profile attributes (``depth`` ... ``p_speed``) are 1D arrays at the quadrature points of the vertical
+    element stack nearest the column centre line, sorted by depth. Stresses are effective,
+    compression positive [Pa].
+
+    Attributes
+    ----------
+    column : Column
+    converged : bool
+        Every load step met the residual tolerance.
+    newton_residuals : tuple of tuple of float
+        Per load step, the history of ||R|| / ||F_ext|| (free dofs) at each Newton iterate [-].
+    residual : float
+        Final relative residual [-].
+    iterations : int
+        Total Newton iterations.
+    wall_time : float
+        [s].
+    depth : ndarray  [m]
+    mean_stress : ndarray  [Pa]
+    vertical_stress : ndarray  [Pa]
+    horizontal_stress : ndarray  [Pa]
+    pore_pressure : ndarray  [Pa]
+    bulk, shear : ndarray  tangent moduli [Pa]
+    shear_speed : ndarray  V_S = sqrt(G/rho) [m/s]
+    p_speed : ndarray  V_P = sqrt((K_dyn + 4G/3)/rho) [m/s] (constrained modulus; Gassmann K below the
+        water table if a fluid is given)
+    displacement : ndarray (N,)  nodal displacement vector [m] (scikit-fem dof order)
+    fields : QuadratureFields
+    """
+
+    column: Column
+    converged: bool
+    newton_residuals: tuple
+    residual: float
+    iterations: int
+    wall_time: float
+    depth: np.ndarray
+    mean_stress: np.ndarray
+    vertical_stress: np.ndarray
+    horizontal_stress: np.ndarray
+    pore_pressure: np.ndarray
+    bulk: np.ndarray
+    shear: np.ndarray
+    shear_speed: np.ndarray
+    p_speed: np.ndarray
+    displacement: np.ndarray
+    fields: QuadratureFields = field(repr=False)
+
+
+# ---------------------------------------------------------------------------------------- local update
+def _local_update(law, p_min, stress_n, p_n, dstrain, max_iter=60):
+    """Backward-Euler hypoelastic update at every quadrature point (see module docstring).
+
+    Returns stress, p, and the tangent pieces (K, G, b, A) with
+    dsigma = K tr(de) I + 2G dev(de) + A b tr(de).
+    """
+    ev = _trace(dstrain)
+    p = p_n.copy()
+    scale = np.abs(p_n) + p_min + 1.0
+
+    def f_and_df(pp):
+        ph = np.maximum(pp, p_min)
+        k, _ = evaluate_law(law, ph)
+        dk, _ = evaluate_law(law, ph, derivative=True)
+        dk = np.where(pp > p_min, dk, 0.0)
+        return pp - p_n + k * ev, 1.0 + dk * ev, k
+
+    f, df, k = f_and_df(p)
+    active = np.abs(f) > 1e-14 * (scale + np.abs(k * ev))
+    if np.any(active):
+        # bracket [lo, hi] with f(lo) <= 0 <= f(hi)
+        lo = np.where(ev < 0, p_n, p_n - k * ev)
+        hi = np.where(ev < 0, p_n - k * ev, p_n)
+        for _ in range(80):
+            flo = f_and_df(lo)[0]
+            fhi = f_and_df(hi)[0]
+            bad_lo = flo > 0
+            bad_hi = fhi < 0
+            if not (np.any(bad_lo & active) or np.any(bad_hi & active)):
+                break
+            span = np.maximum(hi - lo, scale)
+            lo = np.where(bad_lo, lo - span, lo)
+            hi = np.where(bad_hi, hi + span, hi)
+        else:
+            raise RuntimeError("local stress update: could not bracket the mean stress (law too stiffening "
+                               "for the strain increment); use more load_steps")
+        for _ in range(max_iter):
+            step = np.where(df > 0, f / np.where(df > 0, df, 1.0), np.inf)
+            p_new = p - step
+            outside = ~np.isfinite(p_new) | (p_new <= lo) | (p_new >= hi)
+            p_new = np.where(outside, 0.5 * (lo + hi), p_new)
+            p = np.where(active, p_new, p)
+            f, df, k = f_and_df(p)
+            lo = np.where(f <= 0, p, lo)
+            hi = np.where(f >= 0, p, hi)
+            active = np.abs(f) > 1e-14 * (scale + np.abs(k * ev))
+            if not np.any(active):
+                break
+        else:
+            raise RuntimeError(f"local stress update did not converge: max |f| = {np.max(np.abs(f)):.3e} Pa")
+    ph = np.maximum(p, p_min)
+    k, g = evaluate_law(law, ph)
+    dk, dg = evaluate_law(law, ph, derivative=True)
+    on = p > p_min
+    dk = np.where(on, dk, 0.0)
+    dg = np.where(on, dg, 0.0)
+    eye = _eye_like(ev)
+    dev = dstrain - eye * ev / 3.0
+    stress = stress_n + k * ev * eye + 2.0 * g * dev
+    b = -k / (1.0 + dk * ev)
+    A = dk * ev * eye + 2.0 * dg * dev
+    return stress, p, k, g, b, A
+
+
+# ---------------------------------------------------------------------------------------- forms
+def _forms(disc: Discretization):
+    eps = disc.test_strain
+
+    @BilinearForm
+    def tangent(u, v, w):
+        eu, ev_ = eps(u), eps(v)
+        tu, tv = _trace(eu), _trace(ev_)
+        return (w["K"] * tu * tv + 2.0 * w["G"] * (_ddot(eu, ev_) - tu * tv / 3.0)
+                + w["b"] * tu * _ddot(w["A"], ev_))
+
+    @LinearForm
+    def internal(v, w):
+        return _ddot(w["S"], eps(v))
+
+    vc = disc.vcomp
+
+    @LinearForm
+    def body(v, w):
+        return w["f"] * v[vc]
+
+    return tangent, internal, body
+
+
+def _unit_weight_field(col: Column, depth: np.ndarray) -> np.ndarray:
+    """Effective unit weight at the given depths [N/m^3]: rho g above, (rho - rho_f) g below the water table."""
+    gamma = col.density * STANDARD_GRAVITY * np.ones_like(depth)
+    if col.water_table is not None:
+        gamma = np.where(depth > col.water_table, (col.density - col.pore_fluid_density) * STANDARD_GRAVITY, gamma)
+    return gamma
+
+
+def _pore_pressure(col: Column, depth: np.ndarray) -> np.ndarray:
+    if col.water_table is None:
+        return np.zeros_like(depth)
+    return col.pore_fluid_density * STANDARD_GRAVITY * np.maximum(depth - col.water_table, 0.0)
+
+
+def _external_force(col: Column, disc: Discretization, body) -> np.ndarray:
+    gamma = _unit_weight_field(col, disc.quad_depth)
+    f = body.assemble(disc.basis, f=-gamma)
+    if col.surcharge > 0.0:
+        fb = disc.facet_basis("top")
+        vc = disc.vcomp
+        wdt = col.surcharge_width
+        centre = 0.5 * col.column_width
+
+        @LinearForm
+        def traction(v, w):
+            q = -col.surcharge * np.ones_like(np.asarray(v[vc]))
+            if wdt is not None:
+                inside = np.all([np.abs(w.x[i] - centre) <= 0.5 * wdt for i in range(col.dim - 1)], axis=0)
+                q = q * inside
+            return q * v[vc]
+
+        f = f + traction.assemble(fb)
+    return f
+
+
+def tangent_moduli(col: Column, mean_stress: np.ndarray, depth: np.ndarray):
+    """Small-strain moduli at a geostatic state: (K_drained, G, K_dynamic) [Pa].
+
+    K_dynamic is Gassmann's saturated bulk modulus below the water table when ``col.fluid`` is given
+    (:func:`fem.gassmann_bulk_modulus`), else K_drained.
+    """
+    ph = np.maximum(mean_stress, col.min_confining_stress)
+    k, g = evaluate_law(col.law, ph)
+    kd = k
+    if col.fluid is not None and col.water_table is not None:
+        fl = col.fluid
+        ksat = gassmann_bulk_modulus(k, fl.grain_bulk_modulus, fl.bulk_modulus, fl.solid_fraction)
+        kd = np.where(depth > col.water_table, ksat, k)
+    return k, g, kd
+
+
+def geostatic(col: Column, load_steps: int = 4, tolerance: float = 1e-10, max_iterations: int = 30,
+              line_search: int = 10) -> GeostaticResult:
+    """Solve the geostatic state of ``col`` under self-weight and surcharge.
+
+    Incremental hypoelastic Newton solve (see the module docstring for the formulation and why).
+
+    Parameters
+    ----------
+    col : Column
+    load_steps : int
+        Proportional load increments of gravity and surcharge together, >= 1.
+    tolerance : float
+        Newton stops when ||R|| <= tolerance * ||F_ext|| on the free dofs [-], in (0, 1).
+    max_iterations : int
+        Newton iterations allowed per load step, >= 1.
+    line_search : int
+        Maximum halvings of the Newton step (backtracking on ||R||), >= 0.
+
+    Returns
+    -------
+    GeostaticResult
+        ``converged`` is False (and a RuntimeWarning-free flag, never a silent success) if any load step
+        hit ``max_iterations``.
+
+    Examples
+    --------
+    >>> from fem import Column, ConstantLaw
+    >>> s = geostatic(Column(height=10.0, law=ConstantLaw(bulk=1e8, shear=6e7), density=2000.0, elements=10))
+    >>> s.converged
+    True
+    >>> print(f"{s.horizontal_stress[-1] / s.vertical_stress[-1]:.6f}")   # K0 = nu/(1-nu), nu = 0.25
+    0.333333
+    """
+    if int(load_steps) != load_steps or load_steps < 1:
+        raise ValueError(f"load_steps = {load_steps!r} is outside the allowed range [1, inf) (integer)")
+    if not (0.0 < tolerance < 1.0):
+        raise ValueError(f"tolerance = {tolerance!r} is outside the allowed range (0, 1)")
+    if int(max_iterations) != max_iterations or max_iterations < 1:
+        raise ValueError(f"max_iterations = {max_iterations!r} is outside the allowed range [1, inf)")
+    t0 = time.perf_counter()
+    disc = col.discretization
+    basis = disc.basis
+    T = disc.reduction_fixed_base
+    tangent, internal, body = _forms(disc)
+    f_ext = _external_force(col, disc, body)
+    f_norm = float(np.linalg.norm(T.T @ f_ext))
+    nel, nq = disc.quad_depth.shape
+    stress = np.zeros((3, 3, nel, nq))
+    p = np.zeros((nel, nq))
+    u = np.zeros(basis.N)
+    du_prev = np.zeros(basis.N)
+    p_min = col.min_confining_stress
+    history = []
+    total_iter = 0
+    converged = True
+    rel = np.inf
+
+    def state_at(u_trial, u_start, stress_n, p_n, lam):
+        de = disc.strain3(basis.interpolate(u_trial - u_start).grad)
+        out = _local_update(col.law, p_min, stress_n, p_n, de)
+        r = T.T @ (internal.assemble(basis, S=out[0]) - lam * f_ext)
+        return out, r
+
+    for step in range(1, int(load_steps) + 1):
+        lam = step / load_steps
+        u_start, stress_n, p_n = u.copy(), stress, p
+        u = u_start + du_prev                      # linear extrapolation predictor
+        out, r = state_at(u, u_start, stress_n, p_n, lam)
+        rn = float(np.linalg.norm(r))
+        hist = [rn / f_norm]
+        it = 0
+        while hist[-1] > tolerance and it < max_iterations:
+            _, _, k, g, b, A = out
+            Kt = T.T @ tangent.assemble(basis, K=k, G=g, b=b, A=A) @ T
+            delta = T @ spla.spsolve(Kt.tocsc(), -r)
+            alpha = 1.0
+            for _ in range(line_search + 1):
+                out_t, r_t = state_at(u + alpha * delta, u_start, stress_n, p_n, lam)
+                rn_t = float(np.linalg.norm(r_t))
+                if rn_t <= (1.0 - 1e-4 * alpha) * rn:
+                    break
+                alpha *= 0.5
+            u, out, r, rn = u + alpha * delta, out_t, r_t, rn_t
+            it += 1
+            hist.append(rn / f_norm)
+        total_iter += it
+        history.append(tuple(hist))
+        rel = hist[-1]
+        if rel > tolerance:
+            converged = False
+        stress, p = out[0], out[1]
+        du_prev = u - u_start
+
+    depth = disc.quad_depth
+    pore = _pore_pressure(col, depth)
+    k, g, kd = tangent_moduli(col, p, depth)
+    fields = QuadratureFields(stress=stress, mean_stress=p, pore_pressure=pore, bulk=k, shear=g,
+                              bulk_dynamic=kd, density=col.density, depth=depth, weights=disc.quad_weights)
+    stack = disc.centre_stack()
+    z = depth[stack].ravel()
+    order = np.argsort(z, kind="stable")
+    vc = disc.vcomp
+
+    def prof(a):
+        return np.asarray(a)[stack].ravel()[order]
+
+    return GeostaticResult(
+        column=col, converged=converged, newton_residuals=tuple(history), residual=float(rel),
+        iterations=total_iter, wall_time=time.perf_counter() - t0,
+        depth=z[order], mean_stress=prof(p), vertical_stress=prof(-stress[vc, vc]),
+        horizontal_stress=prof(-stress[0, 0]), pore_pressure=prof(pore), bulk=prof(k), shear=prof(g),
+        shear_speed=np.sqrt(prof(g) / col.density), p_speed=np.sqrt((prof(kd) + 4.0 * prof(g) / 3.0) / col.density),
+        displacement=u, fields=fields)

@@ -4,14 +4,17 @@ arrival picking, meshio export and pyvista rendering.
 fem imports emt (never pack or validation). SI units at every boundary.
 """
 
-from fem.laws import ConstantLaw, PoreFluid, PowerLaw, bulk_from_shear, gassmann_bulk_modulus
+from fem.laws import ConstantLaw, PoreFluid, PowerLaw, bulk_from_shear
 from fem.column import STANDARD_GRAVITY, WATER_DENSITY, Column
 from fem.geostatic import GeostaticResult, QuadratureFields, geostatic
 
-__all__ = ["PowerLaw", "ConstantLaw", "PoreFluid", "bulk_from_shear", "gassmann_bulk_modulus",
+__all__ = ["PowerLaw", "ConstantLaw", "PoreFluid", "bulk_from_shear",
            "Column", "STANDARD_GRAVITY", "WATER_DENSITY", "geostatic", "GeostaticResult", "QuadratureFields"]
 from fem.modes import ModesResult, dynamic_operators, modes
 from fem.waves import PICK_RULE, Ricker, WaveResult, propagate, travel_time_integral
 
 __all__ += ["modes", "ModesResult", "dynamic_operators", "Ricker", "propagate", "WaveResult", "PICK_RULE",
             "travel_time_integral"]
+from fem.output import CELL_FIELDS, column_mesh, export_vtu, export_xdmf, render_png, renderer_available
+
+__all__ += ["CELL_FIELDS", "column_mesh", "export_vtu", "export_xdmf", "render_png", "renderer_available"]

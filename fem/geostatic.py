@@ -49,7 +49,7 @@ import scipy.sparse.linalg as spla
 from skfem import BilinearForm, LinearForm
 
 from fem.column import STANDARD_GRAVITY, Column, Discretization
-from fem.laws import gassmann_bulk_modulus
+import emt
 
 __all__ = ["geostatic", "GeostaticResult", "QuadratureFields", "tangent_moduli", "evaluate_law"]
 
@@ -294,14 +294,14 @@ def tangent_moduli(col: Column, mean_stress: np.ndarray, depth: np.ndarray):
     """Small-strain moduli at a geostatic state: (K_drained, G, K_dynamic) [Pa].
 
     K_dynamic is Gassmann's saturated bulk modulus below the water table when ``col.fluid`` is given
-    (:func:`fem.gassmann_bulk_modulus`), else K_drained.
+    (:func:`emt.gassmann_bulk_modulus`, Gassmann 1951), else K_drained.
     """
     ph = np.maximum(mean_stress, col.min_confining_stress)
     k, g = evaluate_law(col.law, ph)
     kd = k
     if col.fluid is not None and col.water_table is not None:
         fl = col.fluid
-        ksat = gassmann_bulk_modulus(k, fl.grain_bulk_modulus, fl.bulk_modulus, fl.solid_fraction)
+        ksat = emt.gassmann_bulk_modulus(k, fl.grain_bulk_modulus, fl.bulk_modulus, fl.solid_fraction)
         kd = np.where(depth > col.water_table, ksat, k)
     return k, g, kd
 

@@ -1,4 +1,4 @@
-"""Pressure-dependent elastic laws for the soil column, the pore fluid, and Gassmann's relation.
+"""Pressure-dependent elastic laws for the soil column, and the pore fluid.
 
 A *law* is any object with two methods (the protocol ``emt.ElasticLaw`` also satisfies):
 
@@ -19,7 +19,7 @@ import numpy as np
 
 from emt import Moduli
 
-__all__ = ["PowerLaw", "ConstantLaw", "PoreFluid", "gassmann_bulk_modulus", "bulk_from_shear"]
+__all__ = ["PowerLaw", "ConstantLaw", "PoreFluid", "bulk_from_shear"]
 
 
 def _check(name: str, value: float, low: float, high: float) -> None:
@@ -192,43 +192,3 @@ class PoreFluid:
         _check("density", float(self.density), 0.0, np.inf)
         _check("grain_bulk_modulus", float(self.grain_bulk_modulus), 0.0, np.inf)
         _check("solid_fraction", float(self.solid_fraction), 0.0, 1.0)
-
-
-def gassmann_bulk_modulus(dry_bulk, grain_bulk_modulus: float, fluid_bulk_modulus: float, solid_fraction: float):
-    """Saturated (undrained, low-frequency) bulk modulus from the dry-frame modulus: Gassmann's relation.
-
-    .. math::
-
-        K_\\mathrm{sat} = K_\\mathrm{dry} + \\frac{(1 - K_\\mathrm{dry}/K_s)^2}
-        {\\phi_p / K_f + (1 - \\phi_p)/K_s - K_\\mathrm{dry}/K_s^2}, \\qquad \\phi_p = 1 - \\text{solid fraction}
-
-    The shear modulus is unchanged by the fluid. Gassmann (1951), Vierteljahrsschrift der
-    Naturforschenden Gesellschaft in Zürich 96, 1–23; in this form Mavko, Mukerji & Dvorkin,
-    The Rock Physics Handbook (2009), Sec. 6.3, eq. 6.3.1. (Implemented locally in fem because
-    emt has no Gassmann function yet.)
-
-    Parameters
-    ----------
-    dry_bulk : float or ndarray
-        Drained (dry-frame) bulk modulus K_dry [Pa], >= 0.
-    grain_bulk_modulus : float
-        Mineral bulk modulus K_s [Pa], > 0.
-    fluid_bulk_modulus : float
-        Pore-fluid bulk modulus K_f [Pa], > 0.
-    solid_fraction : float
-        Solid volume fraction [-], in (0, 1).
-
-    Examples
-    --------
-    >>> print(f"{gassmann_bulk_modulus(0.0, 36.6e9, 2.25e9, 0.6):.6e}")   # Reuss average of a suspension
-    5.150094e+09
-    >>> print(f"{gassmann_bulk_modulus(36.6e9, 36.6e9, 2.25e9, 0.6):.6e}")  # K_dry = K_s: no change
-    3.660000e+10
-    """
-    _check("grain_bulk_modulus", float(grain_bulk_modulus), 0.0, np.inf)
-    _check("fluid_bulk_modulus", float(fluid_bulk_modulus), 0.0, np.inf)
-    _check("solid_fraction", float(solid_fraction), 0.0, 1.0)
-    k_dry = np.asarray(dry_bulk, dtype=float)
-    pore = 1.0 - solid_fraction
-    ks = grain_bulk_modulus
-    return k_dry + (1.0 - k_dry / ks) ** 2 / (pore / fluid_bulk_modulus + (1.0 - pore) / ks - k_dry / ks**2)

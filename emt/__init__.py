@@ -21,6 +21,7 @@ from emt.law import ElasticLaw, LawResiduals, emt_prefactors
 from emt.models import (
     PAIR_FLUCTUATION_MIN_COORDINATION,
     contact_overlap_ratio,
+    digby_approach_ratio,
     digby_contact_radius_ratio,
     digby_moduli,
     hertz_mindlin_moduli,
@@ -60,7 +61,7 @@ __all__ = [
     "Grain", "Moduli", "GLASS", "QUARTZ", "HYDRATE", "contact",
     # models
     "contact_overlap_ratio", "random_pack_contact_stiffness", "hertz_mindlin_moduli", "walton_moduli",
-    "digby_moduli", "digby_contact_radius_ratio", "pair_fluctuation_factors", "pair_fluctuation_moduli",
+    "digby_moduli", "digby_contact_radius_ratio", "digby_approach_ratio", "pair_fluctuation_factors", "pair_fluctuation_moduli",
     "PAIR_FLUCTUATION_MIN_COORDINATION", "s4_printed_moduli", "s4_pair_fluctuation_moduli",
     # tensors
     "VOIGT_PAIRS", "voigt_to_tensor", "tensor_to_voigt", "isotropic_stiffness", "affine_stiffness",

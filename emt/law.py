@@ -47,6 +47,8 @@ from emt.grains import GLASS, Grain, Moduli
 __all__ = ["LawResiduals", "ElasticLaw", "emt_prefactors"]
 
 _JSON_FORMAT = "emtcal.ElasticLaw/1"
+#: Points per evaluation block: small enough for the temporaries to stay in cache (65536 x 8 B = 512 kB).
+_CHUNK = 65536
 
 
 def emt_prefactors(grain: Grain) -> tuple[float, float]:
@@ -64,20 +66,13 @@ def emt_prefactors(grain: Grain) -> tuple[float, float]:
     return ak, 3.0 * (5.0 - 4.0 * nu) / (5.0 * (2.0 - nu)) * ak
 
 
-def _poly(coefficients, x):
-    """Horner evaluation of sum c_i x^i."""
-    out = np.full_like(x, coefficients[-1]) if np.ndim(x) else coefficients[-1]
+def _poly_inplace(coefficients, x: np.ndarray, factor: float) -> np.ndarray:
+    """factor * sum c_i x^i as a new array (Horner, in place)."""
+    out = np.full(np.shape(x), factor * coefficients[-1])
     for c in coefficients[-2::-1]:
-        out = out * x + c
+        out *= x
+        out += factor * c
     return out
-
-
-def _poly_derivative(coefficients, x):
-    """d/dx of sum c_i x^i."""
-    deriv = [i * c for i, c in enumerate(coefficients)][1:]
-    if not deriv:
-        return np.zeros_like(x) if np.ndim(x) else 0.0
-    return _poly(deriv, x)
 
 
 @dataclass(frozen=True)
@@ -259,15 +254,30 @@ class ElasticLaw:
         return cls(grain, ck, cg, z0, pstar, b, float(phi0), float(cphi), law.pressure_range, residuals)
 
     # ------------------------------------------------------------------ state relations
+    def _coordination(self, p: np.ndarray) -> np.ndarray:
+        if np.ndim(p) == 0:
+            return np.asarray(self.coordination_offset + (p / self.coordination_pressure) ** self.coordination_exponent)
+        out = np.multiply(p, 1.0 / self.coordination_pressure)
+        np.power(out, self.coordination_exponent, out=out)
+        out += self.coordination_offset
+        return out
+
+    def _solid_fraction(self, p: np.ndarray) -> np.ndarray:
+        if np.ndim(p) == 0:
+            return np.asarray(self.solid_fraction_offset + self.solid_fraction_coefficient * np.cbrt(p) ** 2)
+        out = np.cbrt(p)
+        out *= out
+        out *= self.solid_fraction_coefficient
+        out += self.solid_fraction_offset
+        return out
+
     def coordination(self, pressure):
         """Z(p) = Z_0 + (p/p*)^b [-] for pressure [Pa] >= 0 (S4 eq. 34 form)."""
-        p = check_pressure(pressure)
-        return scalar_or_array(self.coordination_offset + (p / self.coordination_pressure) ** self.coordination_exponent)
+        return scalar_or_array(self._coordination(check_pressure(pressure)))
 
     def solid_fraction(self, pressure):
         """phi(p) = phi_0 + c_phi p^(2/3) [-] for pressure [Pa] >= 0."""
-        p = check_pressure(pressure)
-        return scalar_or_array(self.solid_fraction_offset + self.solid_fraction_coefficient * np.cbrt(p) ** 2)
+        return scalar_or_array(self._solid_fraction(check_pressure(pressure)))
 
     def in_range(self, pressure):
         """True where pressure [Pa] lies inside the calibrated ``pressure_range`` (bool, same shape)."""
@@ -277,16 +287,44 @@ class ElasticLaw:
 
     # ------------------------------------------------------------------ evaluation
     def __call__(self, pressure, solid_fraction=None, coordination=None) -> Moduli:
-        """Tangent moduli [Pa] at pressure [Pa] (>= 0); solid_fraction [-] and coordination [-] default to
-        the state relations phi(p), Z(p). Vectorised; use :meth:`in_range` to flag extrapolation."""
+        """Tangent moduli K, G [Pa] at ``pressure`` (mean stress, compression positive [Pa], >= 0).
+
+        ``solid_fraction`` [-] and ``coordination`` [-] (arrays broadcasting against pressure) default to
+        the state relations phi(p), Z(p). Vectorised and evaluated in cache-sized chunks; outside
+        ``pressure_range`` the law extrapolates without complaint — use :meth:`in_range` to flag such points.
+        """
         p = check_pressure(pressure)
-        z = self.coordination(p) if coordination is None else check_coordination(coordination)
-        phi = self.solid_fraction(p) if solid_fraction is None else check_solid_fraction(solid_fraction)
+        phi = None if solid_fraction is None else check_solid_fraction(solid_fraction)
+        z = None if coordination is None else check_coordination(coordination)
+        given = [a for a in (phi, z) if a is not None]
+        shape = np.broadcast_shapes(p.shape, *(a.shape for a in given))
+        flat = [np.broadcast_to(a, shape).ravel() for a in (p, phi, z) if a is not None] if shape else None
+        if not shape:
+            bulk, shear = self._moduli_block(p, phi, z)
+            return Moduli(scalar_or_array(bulk), scalar_or_array(shear))
+        pf = flat[0]
+        phif = flat[1] if phi is not None else None
+        zf = flat[-1] if z is not None else None
+        n = pf.size
+        bulk = np.empty(n)
+        shear = np.empty(n)
+        for lo in range(0, n, _CHUNK):
+            sl = slice(lo, lo + _CHUNK)
+            bulk[sl], shear[sl] = self._moduli_block(pf[sl], None if phif is None else phif[sl],
+                                                     None if zf is None else zf[sl])
+        return Moduli(bulk.reshape(shape), shear.reshape(shape))
+
+    def _moduli_block(self, p, phi, z):
+        if z is None:
+            z = self._coordination(p)
+        if phi is None:
+            phi = self._solid_fraction(p)
         ak, ag = emt_prefactors(self.grain)
-        pz = phi * z
-        base = np.cbrt(pz * pz * p)
-        x = 3.0 / z
-        return Moduli(ak * base * _poly(self.bulk_coefficients, x), ag * base * _poly(self.shear_coefficients, x))
+        pz = np.multiply(phi, z)
+        base = np.cbrt(np.multiply(np.multiply(pz, pz), p))
+        x = np.divide(3.0, z)
+        return (np.multiply(_poly_inplace(self.bulk_coefficients, x, ak), base),
+                np.multiply(_poly_inplace(self.shear_coefficients, x, ag), base))
 
     def derivative(self, pressure) -> Moduli:
         """dK/dp and dG/dp [Pa/Pa] along the state relations phi(p), Z(p).
@@ -294,7 +332,7 @@ class ElasticLaw:
         .. math::
 
             \\frac{dK}{dp} = \\frac{A_K (\\phi Z)^{2/3} p^{1/3}}{p} \\Big[ c_K(Z)\\big(\\tfrac13
-                + \\tfrac23 (\\tfrac{p\\phi'}{\\phi} + \\tfrac{p Z'}{Z})\\big) + c_K'(Z)\\, p Z' \\Big],
+                + \\tfrac23 (\\tfrac{p\\phi'}{\\phi} + \\tfrac{p Z'}{Z})\\big) + \\frac{dc_K}{dZ}\\, p Z' \\Big],
             \\quad p Z' = b (Z - Z_0), \\quad p \\phi' = \\tfrac23 (\\phi - \\phi_0)
 
         and likewise for G. Diverges like p^(-2/3) as p -> 0 (returns inf at p = 0).
@@ -303,25 +341,57 @@ class ElasticLaw:
         ----------
         pressure : float or ndarray
             Mean stress, compression positive [Pa], >= 0.
+
+        Returns
+        -------
+        Moduli
+            bulk = dK/dp, shear = dG/dp [-] (Pa per Pa).
         """
-        p = check_pressure(pressure)
-        z = self.coordination(p)
-        phi = self.solid_fraction(p)
+        p0 = check_pressure(pressure)
+        pf = np.atleast_1d(p0).ravel()
+        n = pf.size
+        bulk = np.empty(n)
+        shear = np.empty(n)
+        for lo in range(0, n, _CHUNK):
+            sl = slice(lo, lo + _CHUNK)
+            bulk[sl], shear[sl] = self._derivative_block(pf[sl])
+        shape = np.shape(p0)
+        return Moduli(scalar_or_array(bulk.reshape(shape)), scalar_or_array(shear.reshape(shape)))
+
+    def _derivative_block(self, p):
+        z = self._coordination(p)
+        phi = self._solid_fraction(p)
         ak, ag = emt_prefactors(self.grain)
-        pz = phi * z
+        scale = np.multiply(phi, z)
+        scale *= scale
         with np.errstate(divide="ignore", invalid="ignore"):
-            scale = np.cbrt(pz * pz * p) / p
-            scale = np.where(p == 0.0, np.inf, scale)
-        pzp = self.coordination_exponent * (z - self.coordination_offset)        # p dZ/dp
-        pphip = (2.0 / 3.0) * (phi - self.solid_fraction_offset)                # p dphi/dp
-        log_term = 1.0 / 3.0 + (2.0 / 3.0) * (pphip / phi + pzp / z)
-        x = 3.0 / z
-        dx_dz = -x / z
+            scale = np.divide(scale, p * p)
+        np.cbrt(scale, out=scale)                                   # (phi Z)^(2/3) p^(1/3) / p
+        pzp = z - self.coordination_offset
+        pzp *= self.coordination_exponent                           # p dZ/dp
+        log_term = phi - self.solid_fraction_offset
+        log_term *= 2.0 / 3.0                                       # p dphi/dp
+        log_term /= phi
+        tmp = pzp / z
+        log_term += tmp
+        log_term *= 2.0 / 3.0
+        log_term += 1.0 / 3.0                                       # p dlnK/dp at fixed c
+        x = np.divide(3.0, z)
+        np.divide(x, z, out=tmp)
+        tmp *= pzp                                                  # -(dx/dZ) p dZ/dp = (x/Z) p Z'
 
         def d(coefs, a):
-            return a * scale * (_poly(coefs, x) * log_term + _poly_derivative(coefs, x) * dx_dz * pzp)
+            out = _poly_inplace(coefs, x, a)
+            out *= log_term
+            deriv = [i * c for i, c in enumerate(coefs)][1:]
+            if deriv:
+                corr = _poly_inplace(deriv, x, a)
+                corr *= tmp
+                out -= corr
+            out *= scale
+            return out
 
-        return Moduli(d(self.bulk_coefficients, ak), d(self.shear_coefficients, ag))
+        return d(self.bulk_coefficients, ak), d(self.shear_coefficients, ag)
 
     # ------------------------------------------------------------------ serialisation
     def to_json(self) -> str:

@@ -53,6 +53,7 @@ __all__ = [
     "walton_moduli",
     "digby_moduli",
     "digby_contact_radius_ratio",
+    "digby_approach_ratio",
     "pair_fluctuation_factors",
     "pair_fluctuation_moduli",
     "PAIR_FLUCTUATION_MIN_COORDINATION",
@@ -254,15 +255,55 @@ def walton_moduli(grain: Grain, pressure, solid_fraction, coordination, variant:
     return Moduli(bulk, shear)
 
 
+def digby_approach_ratio(grain: Grain, pressure, solid_fraction, coordination, bond_ratio):
+    """Root d [-] of Digby's (1981) cubic for initially bonded spheres under isotropic pressure.
+
+    .. math:: d^3 + \\tfrac{3}{2} (a/R)^2 d - Q = 0, \\qquad Q = \\frac{3 \\pi (1-\\nu) p}{2 Z \\phi G_g}
+
+    The cubic is increasing in d, so it has exactly one real root. It is taken in closed form without
+    cancellation: with P = (3/2)(a/R)^2, u = [Q/2 + sqrt(Q^2/4 + P^3/27)]^(1/3) and v = P/(3u), Cardano's
+    root u - v equals Q / (u^2 + P/3 + v^2) (since u^3 - v^3 = Q and u v = P/3), all terms positive.
+
+    Parameters
+    ----------
+    grain : Grain
+        Grain material.
+    pressure : float or ndarray
+        Mean stress [Pa], >= 0.
+    solid_fraction : float or ndarray
+        Solid fraction phi [-].
+    coordination : float or ndarray
+        Mean coordination Z [-].
+    bond_ratio : float or ndarray
+        Initial bonded radius per grain radius a/R [-], in [0, 1).
+
+    Returns
+    -------
+    float or ndarray
+        d [-] (for a/R = 0 it equals sqrt(delta/d) of S4 eq. 29).
+
+    References
+    ----------
+    Digby (1981), J. Appl. Mech. 48, 803; Mavko et al. (2009), Sec. 7.9.
+
+    >>> from emt import GLASS
+    >>> print(f"{digby_approach_ratio(GLASS, 1e6, 0.64, 6.0, 0.0):.6e}")   # = sqrt(delta/d)
+    3.234948e-02
+    """
+    p, phi, z = _state(grain, pressure, solid_fraction, coordination)
+    ar = check_interval("bond_ratio", bond_ratio, 0.0, 1.0, closed_low=True)
+    nu = grain.poisson_ratio
+    q = 3.0 * np.pi * (1.0 - nu) * p / (2.0 * z * phi * grain.shear_modulus)
+    pc = 1.5 * ar**2
+    u = np.cbrt(0.5 * q + np.sqrt(0.25 * q * q + pc**3 / 27.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v = np.where(u > 0, pc / (3.0 * np.where(u > 0, u, 1.0)), 0.0)
+        root = np.where(q > 0, q / (u * u + pc / 3.0 + v * v), 0.0)
+    return scalar_or_array(root)
+
+
 def digby_contact_radius_ratio(grain: Grain, pressure, solid_fraction, coordination, bond_ratio):
-    """Digby (1981) contact radius b/R [-] of initially bonded spheres under isotropic pressure.
-
-    The non-bonded approach d (per radius) solves the cubic
-
-    .. math:: d^3 + \\tfrac{3}{2} (a/R)^2 d - \\frac{3 \\pi (1-\\nu) p}{2 Z \\phi G_g} = 0, \\qquad
-              b/R = \\sqrt{d^2 + (a/R)^2}
-
-    which has exactly one real root (the cubic is increasing in d); it is taken in closed form (Cardano).
+    """Digby (1981) contact radius b/R = sqrt(d^2 + (a/R)^2) [-], d from :func:`digby_approach_ratio`.
 
     Parameters
     ----------
@@ -282,30 +323,13 @@ def digby_contact_radius_ratio(grain: Grain, pressure, solid_fraction, coordinat
     float or ndarray
         b/R [-].
 
-    References
-    ----------
-    Digby, P. J. (1981), The effective elastic moduli of porous granular rocks, J. Appl. Mech. 48, 803–808;
-    Mavko et al. (2009), Sec. 7.9 (Digby model).
-
     >>> from emt import GLASS
-    >>> print(f"{digby_contact_radius_ratio(GLASS, 1e6, 0.64, 6.0, 0.0):.6e}")   # = sqrt(delta/d)
-    3.234948e-02
+    >>> print(f"{digby_contact_radius_ratio(GLASS, 1e6, 0.64, 6.0, 0.01):.6e}")
+    3.238755e-02
     """
-    p, phi, z = _state(grain, pressure, solid_fraction, coordination)
-    ar = check_interval("bond_ratio", bond_ratio, 0.0, 1.0, closed_low=True)
-    nu = grain.poisson_ratio
-    q_term = 3.0 * np.pi * (1.0 - nu) * p / (2.0 * z * phi * grain.shear_modulus)
-    # depressed cubic d^3 + P d - Q = 0 with P = 1.5 (a/R)^2 >= 0: one real root (Cardano).
-    pc = 1.5 * ar**2
-    disc = np.sqrt((q_term / 2.0) ** 2 + (pc / 3.0) ** 3)
-    root = np.cbrt(q_term / 2.0 + disc) + np.cbrt(q_term / 2.0 - disc)
-    # Cardano loses relative accuracy when P^3 >> Q^2 (root ~ Q/P); use the series there.
-    small = (pc / 3.0) ** 3 > 1e6 * (q_term / 2.0) ** 2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        x = q_term / np.where(pc > 0, pc, 1.0)
-        series = x * (1.0 - x**2 / np.where(pc > 0, pc, 1.0))
-    root = np.where(small & (pc > 0), series, root)
-    return scalar_or_array(np.sqrt(root**2 + ar**2))
+    d = np.asarray(digby_approach_ratio(grain, pressure, solid_fraction, coordination, bond_ratio))
+    ar = np.asarray(bond_ratio, dtype=float)
+    return scalar_or_array(np.sqrt(d * d + ar * ar))
 
 
 def digby_moduli(grain: Grain, pressure, solid_fraction, coordination, bond_ratio) -> Moduli:

@@ -256,7 +256,7 @@ class ElasticLaw:
     # ------------------------------------------------------------------ state relations
     def _coordination(self, p: np.ndarray) -> np.ndarray:
         if np.ndim(p) == 0:
-            return np.asarray(self.coordination_offset + (p / self.coordination_pressure) ** self.coordination_exponent)
+            return self._coordination(np.atleast_1d(p))[0]
         out = np.multiply(p, 1.0 / self.coordination_pressure)
         np.power(out, self.coordination_exponent, out=out)
         out += self.coordination_offset
@@ -264,7 +264,7 @@ class ElasticLaw:
 
     def _solid_fraction(self, p: np.ndarray) -> np.ndarray:
         if np.ndim(p) == 0:
-            return np.asarray(self.solid_fraction_offset + self.solid_fraction_coefficient * np.cbrt(p) ** 2)
+            return self._solid_fraction(np.atleast_1d(p))[0]
         out = np.cbrt(p)
         out *= out
         out *= self.solid_fraction_coefficient
@@ -298,10 +298,7 @@ class ElasticLaw:
         z = None if coordination is None else check_coordination(coordination)
         given = [a for a in (phi, z) if a is not None]
         shape = np.broadcast_shapes(p.shape, *(a.shape for a in given))
-        flat = [np.broadcast_to(a, shape).ravel() for a in (p, phi, z) if a is not None] if shape else None
-        if not shape:
-            bulk, shear = self._moduli_block(p, phi, z)
-            return Moduli(scalar_or_array(bulk), scalar_or_array(shear))
+        flat = [np.broadcast_to(a, shape).ravel() for a in (p, phi, z) if a is not None]
         pf = flat[0]
         phif = flat[1] if phi is not None else None
         zf = flat[-1] if z is not None else None
@@ -312,7 +309,7 @@ class ElasticLaw:
             sl = slice(lo, lo + _CHUNK)
             bulk[sl], shear[sl] = self._moduli_block(pf[sl], None if phif is None else phif[sl],
                                                      None if zf is None else zf[sl])
-        return Moduli(bulk.reshape(shape), shear.reshape(shape))
+        return Moduli(scalar_or_array(bulk.reshape(shape)), scalar_or_array(shear.reshape(shape)))
 
     def _moduli_block(self, p, phi, z):
         if z is None:

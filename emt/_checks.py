@@ -23,7 +23,15 @@ def as_float_array(name: str, value) -> np.ndarray:
 def check_interval(name: str, value, low: float, high: float, *, closed_low: bool = False,
                    closed_high: bool = False) -> np.ndarray:
     """Check that every element of ``value`` lies in the interval (low, high) (ends as requested)."""
-    arr = as_float_array(name, value)
+    arr = np.asarray(value, dtype=float)
+    if arr.size:
+        # fast path: two reductions, no temporaries; NaN propagates through min/max and fails both tests
+        lo, hi = arr.min(), arr.max()
+        ok_lo = lo >= low if closed_low else lo > low
+        ok_hi = hi <= high if closed_high else hi < high
+        if ok_lo and ok_hi and np.isfinite(lo) and np.isfinite(hi):
+            return arr
+    arr = as_float_array(name, arr)
     ok_low = arr >= low if closed_low else arr > low
     ok_high = arr <= high if closed_high else arr < high
     ok = ok_low & ok_high

@@ -67,11 +67,15 @@ def emt_prefactors(grain: Grain) -> tuple[float, float]:
 
 
 def _poly_inplace(coefficients, x: np.ndarray, factor: float) -> np.ndarray:
-    """factor * sum c_i x^i as a new array (Horner, in place)."""
-    out = np.full(np.shape(x), factor * coefficients[-1])
-    for c in coefficients[-2::-1]:
+    """factor * sum_i c_i x^i as a new array (Horner's scheme, in place)."""
+    c = [factor * ci for ci in coefficients]
+    if len(c) == 1:
+        return np.full(np.shape(x), c[0])
+    out = np.multiply(x, c[-1])
+    out += c[-2]
+    for ci in c[-3::-1]:
         out *= x
-        out += factor * c
+        out += ci
     return out
 
 
@@ -199,7 +203,8 @@ class ElasticLaw:
         Raises
         ------
         ValueError
-            On bad input, too few points (need >= max(degree + 1, 3)) or fewer than 3 distinct pressures.
+            On bad input, too few points (need >= max(degree + 1, 3)), fewer than 3 distinct pressures,
+            fewer than degree + 1 distinct coordinations, or a coordination that does not grow with pressure.
         """
         p = as_float_array("pressure", pressure).ravel()
         arrays = [p]
@@ -224,6 +229,9 @@ class ElasticLaw:
                 raise ValueError(f"{name} = {float(a[a <= 0][0])!r} must be > 0 [Pa]")
         if np.unique(p).size < 3:
             raise ValueError("need at least 3 distinct pressures to fit Z(p)")
+        if np.unique(z).size < degree + 1:
+            raise ValueError(f"coordination takes {np.unique(z).size} distinct values; a degree-{degree} c(Z) "
+                             f"needs at least {degree + 1} (lower degree)")
 
         ak, ag = emt_prefactors(grain)
         base = np.cbrt((phi * z) ** 2 * p)

@@ -151,3 +151,16 @@ def test_fit_rejects_non_positive_modulus():
     g[3] = 0.0
     with pytest.raises(ValueError, match="shear"):
         ElasticLaw.fit(p, phi, z, k, g)
+
+
+def test_fit_rejects_degree_beyond_distinct_coordinations():
+    p, phi, z, k, g = _synthetic()
+    z = np.where(z < np.median(z), 6.0, 7.0)
+    with pytest.raises(ValueError, match="distinct values"):
+        ElasticLaw.fit(p, phi, z, k, g, degree=2)
+
+
+def test_fit_rejects_coordination_falling_with_pressure():
+    p, phi, z, k, g = _synthetic()
+    with pytest.raises(ValueError, match="does not increase"):
+        ElasticLaw.fit(p, phi, z[::-1].copy(), k, g)

@@ -29,6 +29,10 @@ The phi(p) form is the Hertz scaling of the volumetric strain of a pack of fixed
 (delta/d ~ p^(2/3), S4 eq. 29); it is linear in (phi_0, c_phi). Z(p) is fitted by nonlinear least squares
 on relative errors (Z_0 scanned, then all three polished).
 
+Extrapolation: c(Z) is a polynomial fitted over the calibrated coordinations only; far outside them (in
+particular for a user-supplied ``coordination``) it can turn negative. Along the state relations Z(p) is
+monotone in p, so :meth:`ElasticLaw.in_range` on the pressure is the extrapolation flag.
+
 The law is an explicit hypoelastic (tangent) law: it gives tangent moduli at a state and their pressure
 derivatives; it is not derived from an energy (cf. Houlsby, Amorosi & Rojas 2005 for a hyperelastic one).
 """

@@ -181,7 +181,7 @@ def hertz_mindlin_moduli(grain: Grain, pressure, solid_fraction, coordination, n
 
     References
     ----------
-    Mavko, Mukerji & Dvorkin (2009), The Rock Physics Handbook, 2nd ed., Sec. 7.9 (Hertz–Mindlin model,
+    Mavko, Mukerji & Dvorkin (2009), The Rock Physics Handbook, 2nd ed., Sec. 5.4 (Hertz–Mindlin model,
     with the reduced-shear slip factor). Mindlin (1949), J. Appl. Mech. 16, 259.
 
     >>> from emt import GLASS
@@ -233,7 +233,8 @@ def walton_moduli(grain: Grain, pressure, solid_fraction, coordination, variant:
     References
     ----------
     Walton, K. (1987), The effective elastic moduli of a random packing of spheres, J. Mech. Phys. Solids
-    35(2), 213–226, eqs. (43)–(46) (isotropic compression); summarised in Mavko et al. (2009), Sec. 7.9.
+    35(2), 213–226 (isotropic compression of infinitely rough and of smooth spheres); summarised in
+    Mavko et al. (2009), Sec. 5.4.
 
     >>> from emt import GLASS
     >>> m = walton_moduli(GLASS, 1e6, 0.64, 6.0, variant="smooth")
@@ -284,7 +285,7 @@ def digby_approach_ratio(grain: Grain, pressure, solid_fraction, coordination, b
 
     References
     ----------
-    Digby (1981), J. Appl. Mech. 48, 803; Mavko et al. (2009), Sec. 7.9.
+    Digby (1981), J. Appl. Mech. 48, 803; Mavko et al. (2009), Sec. 5.4.
 
     >>> from emt import GLASS
     >>> print(f"{digby_approach_ratio(GLASS, 1e6, 0.64, 6.0, 0.0):.6e}")   # = sqrt(delta/d)
@@ -364,7 +365,7 @@ def digby_moduli(grain: Grain, pressure, solid_fraction, coordination, bond_rati
 
     References
     ----------
-    Digby (1981), J. Appl. Mech. 48, 803; Mavko et al. (2009), Sec. 7.9.
+    Digby (1981), J. Appl. Mech. 48, 803; Mavko et al. (2009), Sec. 5.4.
 
     >>> from emt import GLASS
     >>> m = digby_moduli(GLASS, 1e6, 0.64, 6.0, 0.01)

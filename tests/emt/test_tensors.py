@@ -33,8 +33,9 @@ def _lattice_contacts(kind, grain, pressure, diameter):
 
 @pytest.mark.parametrize("kind", ["fcc", "sc"])
 @pytest.mark.parametrize("tangential", [True, False])
-def test_lattice_closed_form_equals_affine_sum_on_its_contacts(kind, tangential):
-    d, p = 1e-3, 1e6
+@pytest.mark.parametrize("d", [1e-4, 1e-3, 2e-2])   # the closed form does not depend on the diameter
+def test_lattice_closed_form_equals_affine_sum_on_its_contacts(kind, tangential, d):
+    p = 1e6
     n, length, kn, kt, vol = _lattice_contacts(kind, GLASS, p, d)
     # the closed form takes the branch length equal to d (overlap/d ~ 1e-3 neglected, as in S4 eq. 18)
     c_sum = emt.affine_stiffness(n, d, kn, kt if tangential else 0.0, vol)

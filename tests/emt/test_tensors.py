@@ -158,3 +158,14 @@ def test_christoffel_on_cubic_lattice_along_axis():
 def test_christoffel_rejects_zero_direction():
     with pytest.raises(ValueError, match="direction"):
         emt.christoffel_speeds(emt.isotropic_stiffness(Moduli(1.0, 1.0)), 1.0, (0, 0, 0))
+
+
+def test_fcc_lattice_glass_by_hand():
+    # F/d^2 = p / (2 sqrt 2) = 3.535534e5 Pa; (delta/d)^(3/2) = 1.5 (1 - nu) F/d^2 / G = 1.462980e-5;
+    # ln -> -11.132450, /3 -> exp = (delta/d)^(1/2) = 2.445750e-2; k_n/d = 29e9 * 2.445750e-2 / 0.8
+    # = 8.865844e8 Pa, k_t/d = 2 * 29e9 * 2.445750e-2 / 1.8 = 7.880750e8 Pa; C11 = sqrt2 (k_n + k_t)/d
+    # = 2.368334e9, C12 = (k_n - k_t)/(sqrt2 d) = 6.965659e7, C44 = (k_n + k_t)/(sqrt2 d) = 1.184166e9 [Pa]
+    # (S4 eq. 27 on the 6 fcc contact directions).
+    cf = emt.lattice_stiffness("fcc", GLASS, 1e6)
+    hand_rtol = 1e-5   # 7-digit hand arithmetic; C12 is a difference, so it keeps ~5 digits
+    assert (cf[0, 0], cf[0, 1], cf[3, 3]) == pytest.approx((2.368334e9, 6.965659e7, 1.184166e9), rel=hand_rtol)

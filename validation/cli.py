@@ -1,0 +1,166 @@
+"""The ``emtcal`` command line.
+
+::
+
+    emtcal report [--preset quick|standard|reference] [--scene FILE] [--out DIR]   # the main job
+    emtcal run SCENE.toml [--out DIR]
+    emtcal sweep SCENE.toml [--scheduler ADDRESS]
+    emtcal grid LAW.json GRID ...        # present when validation.grid provides main(argv)
+
+Every subcommand has ``--help``. On failure the command exits non-zero with a one-line reason on stderr.
+A non-converged case is reported in the output, never dropped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import logging
+import os
+import sys
+import time
+from pathlib import Path
+
+__all__ = ["main", "build_parser"]
+
+log = logging.getLogger("emtcal")
+
+DEFAULT_CACHE = ".emtcal-cache"
+
+
+def _cache_dir(args) -> Path:
+    return Path(args.cache or os.environ.get("EMTCAL_CACHE") or DEFAULT_CACHE)
+
+
+def _common(p: argparse.ArgumentParser, out_default: str | None) -> None:
+    if out_default is not None:
+        p.add_argument("--out", default=out_default, metavar="DIR", help=f"output directory (default: {out_default})")
+    p.add_argument("--cache", metavar="DIR", default=None,
+                   help=f"cache of finished cases (default: $EMTCAL_CACHE or {DEFAULT_CACHE})")
+    p.add_argument("--no-cache", action="store_true", help="compute every case, read and write no cache")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="local worker processes (default: CPU count; 1 = serial)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run the sweep on a Dask cluster at ADDRESS (e.g. tcp://host:8786)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``emtcal``."""
+    parser = argparse.ArgumentParser(
+        prog="emtcal",
+        description="Calibrate a continuum elastic law for granular soils from Hertz–Mindlin grain packs, "
+        "check it against effective medium theory and validate wave speeds in FEM soil columns.",
+    )
+    parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    rep = sub.add_parser("report", help="run the validation study and write the HTML report (the main job)",
+                         description="Run the validation study of a preset and write report.html (self-contained), "
+                         "results.json and summary.md to --out.")
+    rep.add_argument("--preset", choices=("quick", "standard", "reference"), default="quick",
+                     help="named accuracy setting = the shipped scene of that name (default: quick)")
+    rep.add_argument("--scene", metavar="FILE", default=None, help="use this scene file instead of the preset's")
+    rep.add_argument("--skip-studies", action="store_true",
+                     help="only the scene's pipeline (no accuracy, hard-case or lattice studies)")
+    _common(rep, "report")
+
+    run = sub.add_parser("run", help="run the pipeline of one scene and write results.json",
+                         description="Run packs -> moduli -> law -> columns for SCENE and write results.json "
+                         "and summary.md to --out.")
+    run.add_argument("scene", metavar="SCENE.toml", help="scene file (or the name of a shipped scene)")
+    _common(run, "results")
+
+    sw = sub.add_parser("sweep", help="run (and cache) the pack cases of one scene",
+                        description="Run every (protocol, pressure, seed) pack case of SCENE, locally on a "
+                        "process pool or on a Dask cluster (--scheduler); finished cases are cached so an "
+                        "interrupted sweep resumes.")
+    sw.add_argument("scene", metavar="SCENE.toml", help="scene file (or the name of a shipped scene)")
+    _common(sw, None)
+
+    if importlib.util.find_spec("validation.grid") is not None:
+        gr = sub.add_parser("grid", help="elastic moduli for reservoir grid blocks from a calibrated law",
+                            add_help=False, prefix_chars="\0")
+        gr.add_argument("rest", nargs=argparse.REMAINDER)
+    return parser
+
+
+def _scheduler(args):
+    return args.scheduler
+
+
+def cmd_sweep(args) -> int:
+    from validation.pipeline import run_packs
+    from validation.scenes import load_scene
+
+    scene = load_scene(args.scene)
+    cache = None if args.no_cache else _cache_dir(args)
+    sw = run_packs(scene, cache=cache, scheduler=_scheduler(args), workers=args.workers, progress=not args.quiet)
+    ok = sum(1 for r in sw.results if r.ok)
+    print(f"sweep {scene.name}: {len(sw.results)} cases ({sw.computed} computed, {sw.cached} cached), "
+          f"{ok} ok, {len(sw.results) - ok} not ok, {sw.wall_time:.1f} s on {sw.scheduler}")
+    for r in sw.results:
+        if not r.ok:
+            print(f"  {r.status}: {r.protocol} p={r.pressure:.3e} Pa seed={r.seed}: {r.message}")
+    return 0
+
+
+def cmd_run(args) -> int:
+    from validation.pipeline import run
+    from validation.report import summary_markdown, write_results
+    from validation.scenes import load_scene
+
+    scene = load_scene(args.scene)
+    cache = None if args.no_cache else _cache_dir(args)
+    res = run(scene, cache=cache, scheduler=_scheduler(args), workers=args.workers, progress=not args.quiet)
+    out = Path(args.out)
+    write_results(res, out)
+    md = summary_markdown(res)
+    (out / "summary.md").write_text(md)
+    print(md)
+    return 0
+
+
+def cmd_report(args) -> int:
+    from validation.report import make_report
+    from validation.scenes import load_scene
+
+    scene = load_scene(args.scene or args.preset)
+    cache = None if args.no_cache else _cache_dir(args)
+    t0 = time.perf_counter()
+    rep = make_report(scene, Path(args.out), cache=cache, scheduler=_scheduler(args), workers=args.workers,
+                      progress=not args.quiet, studies=not args.skip_studies)
+    print(rep.summary)
+    print(f"report written to {rep.html} ({time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
+def main(argv=None) -> int:
+    """Entry point of ``emtcal``; returns the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    if argv and argv[0] == "grid" and importlib.util.find_spec("validation.grid") is not None:
+        from validation import grid
+
+        return int(grid.main(argv[1:]) or 0)
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
+                        format="%(asctime)s %(name)s %(levelname)s: %(message)s")
+    if args.command is None:
+        parser.print_help()
+        return 2
+    commands = {"report": cmd_report, "run": cmd_run, "sweep": cmd_sweep}
+    try:
+        return commands[args.command](args)
+    except KeyboardInterrupt:
+        print("emtcal: interrupted (finished cases are cached; rerun to resume)", file=sys.stderr)
+        return 130
+    except Exception as exc:  # one-line reason, non-zero exit
+        log.debug("failure", exc_info=True)
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"emtcal {args.command}: error: {msg}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,679 @@
+"""The pipeline ``run(scene) -> Results``.
+
+Stages (each one timed; a stage that fails or whose kernels do not exist yet becomes a reported item
+in ``Results.stages``, never a crash):
+
+1. ``emt``      closed-form EMT moduli for the scene's grains at its pressures.
+2. ``packs``    one case per (protocol, pressure, seed): generate -> compress -> contact network ->
+                moduli; a sweep (serial, local pool or Dask) with every finished case cached.
+3. ``law``      ``emt.ElasticLaw.fit`` per protocol on the fit pressures; fit residuals and a held-out
+                check on the pressures not used in the fit.
+4. ``columns``  a ``fem.Column`` with that law: geostatic state, V_S(z), modes and a wave run;
+                simulated arrivals vs the travel-time integral, modal frequencies.
+
+Kernels receive explicit options resolved once from the scene's effects (:mod:`validation.scenes`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import importlib.metadata
+import inspect
+import platform
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from validation.cache import Cache, content_hash, to_jsonable
+from validation.scenes import Options, Scene, resolve_effects
+from validation.sweep import sweep
+
+__all__ = [
+    "PackCase",
+    "PackCaseResult",
+    "StageRecord",
+    "LawResult",
+    "ColumnResult",
+    "Results",
+    "run",
+    "run_packs",
+    "pack_cases",
+    "run_pack_case",
+    "code_version",
+    "package_versions",
+    "Unavailable",
+]
+
+RANDOM_CLOSE_PACKING_FRACTION = 0.64
+"""Solid fraction of random close packing of equal spheres [-] (Scott & Kilgour 1969); used only for the
+EMT-only section when no pack result exists."""
+ISOSTATIC_COORDINATION = 6.0
+"""Mechanical coordination of an isostatic frictionless sphere pack, Z = 2d [-] (Alexander 1998)."""
+DIGBY_BOND_RATIO = 0.5
+"""Bonded-to-contact radius ratio a/b used to illustrate Digby's model between its smooth (0) and rough (1)
+limits [-]."""
+
+
+class Unavailable(RuntimeError):
+    """A kernel this stage needs does not exist (yet) in the installed packages."""
+
+
+def _need(module, name: str):
+    fn = getattr(module, name, None)
+    if fn is None:
+        raise Unavailable(f"{module.__name__}.{name} is not available yet")
+    return fn
+
+
+def _accepts(fn, name: str) -> bool:
+    try:
+        sig = inspect.signature(fn)
+    except (TypeError, ValueError):
+        return True
+    return name in sig.parameters or any(p.kind == p.VAR_KEYWORD for p in sig.parameters.values())
+
+
+def _call(fn, *args, optional: dict | None = None, **kwargs):
+    """Call a kernel with explicit options. ``optional`` options whose value means "effect off" are
+    passed only when the kernel accepts them; an option the kernel does not accept but that is ON raises
+    :class:`Unavailable` naming it (an effect is never silently dropped)."""
+    for k, (value, off_value) in (optional or {}).items():
+        if _accepts(fn, k):
+            kwargs[k] = value
+        elif value != off_value:
+            raise Unavailable(f"{fn.__module__}.{fn.__name__} has no parameter {k!r} (needed: {k} = {value!r})")
+    return fn(*args, **kwargs)
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of Python and of the packages the results depend on."""
+    out = {"python": platform.python_version()}
+    for name in ("emtcal", "numpy", "scipy", "numba", "scikit-fem", "meshio", "pyvista", "matplotlib", "dask", "distributed"):
+        try:
+            out[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            out[name] = "absent"
+    return out
+
+
+def code_version(packages=("emt", "pack", "fem")) -> str:
+    """sha256 (16 hex) of the source files of the kernel packages: cache entries made by other code never
+    match."""
+    h = hashlib.sha256()
+    root = Path(__file__).resolve().parent.parent
+    for pkg in packages:
+        for f in sorted((root / pkg).rglob("*.py")):
+            h.update(str(f.relative_to(root)).encode())
+            h.update(f.read_bytes())
+    h.update(Path(__file__).read_bytes())
+    return h.hexdigest()[:16]
+
+
+# --------------------------------------------------------------------------------------------------
+# Stage records
+# --------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class StageRecord:
+    """One stage of a run: ``status`` is "ok", "partial", "failed" or "unavailable"; wall time [s]."""
+
+    name: str
+    status: str
+    wall_time: float = field(compare=False)
+    message: str = ""
+
+
+class _Stage:
+    def __init__(self, name: str, records: list):
+        self.name, self.records = name, records
+        self.status, self.message = "ok", ""
+
+    def __enter__(self):
+        self.t0 = time.perf_counter()
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc is not None:
+            self.status = "unavailable" if isinstance(exc, (Unavailable, ImportError)) else "failed"
+            self.message = f"{type(exc).__name__}: {exc}"
+            if self.status == "failed":
+                self.message += " | " + traceback.format_exception(exc)[-2].strip().replace("\n", " ")[:300]
+        self.records.append(StageRecord(self.name, self.status, time.perf_counter() - self.t0, self.message))
+        return exc is None or isinstance(exc, Exception)
+
+
+# --------------------------------------------------------------------------------------------------
+# Stage 1: EMT
+# --------------------------------------------------------------------------------------------------
+EMT_MODELS = (
+    ("hertz_mindlin", "Hertz–Mindlin (no slip)"),
+    ("walton_rough", "Walton rough"),
+    ("walton_smooth", "Walton smooth"),
+    ("digby", f"Digby (a/b = {DIGBY_BOND_RATIO:g})"),
+    ("pair_fluctuation", "Pair fluctuation (Jenkins et al. 2005)"),
+)
+
+
+def emt_moduli(grain, pressure, solid_fraction, coordination) -> dict[str, Any]:
+    """Every available EMT model at the given state: ``{model: Moduli or error string}``."""
+    import emt
+
+    calls = {
+        "hertz_mindlin": lambda: _need(emt, "hertz_mindlin_moduli")(grain, pressure, solid_fraction, coordination, no_slip_fraction=1.0),
+        "walton_rough": lambda: _need(emt, "walton_moduli")(grain, pressure, solid_fraction, coordination, variant="rough"),
+        "walton_smooth": lambda: _need(emt, "walton_moduli")(grain, pressure, solid_fraction, coordination, variant="smooth"),
+        "digby": lambda: _need(emt, "digby_moduli")(grain, pressure, solid_fraction, coordination, DIGBY_BOND_RATIO),
+        "pair_fluctuation": lambda: _pair_fluct(emt, grain, pressure, solid_fraction, coordination),
+    }
+    out = {}
+    for key, _ in EMT_MODELS:
+        try:
+            out[key] = calls[key]()
+        except Exception as exc:  # reported per model
+            out[key] = f"{type(exc).__name__}: {exc}"
+    return out
+
+
+def _pair_fluct(emt, grain, pressure, solid_fraction, coordination):
+    fn = _need(emt, "pair_fluctuation_moduli")
+    if _accepts(fn, "on_invalid"):
+        return fn(grain, pressure, solid_fraction, coordination, on_invalid="nan")
+    return fn(grain, pressure, solid_fraction, coordination)
+
+
+@dataclass(frozen=True)
+class EmtResult:
+    """EMT curves vs pressure [Pa] at solid fraction [-] and coordination [-]; moduli [Pa] per model."""
+
+    pressures: tuple[float, ...]
+    solid_fraction: float
+    coordination: float
+    bulk: dict
+    shear: dict
+    errors: dict
+
+
+def run_emt(scene: Scene) -> EmtResult:
+    grain = scene.grains.grain()
+    lo, hi = min(scene.pack.all_pressures), max(scene.pack.all_pressures)
+    p = np.geomspace(lo, hi, 25)
+    res = emt_moduli(grain, p, RANDOM_CLOSE_PACKING_FRACTION, ISOSTATIC_COORDINATION)
+    bulk, shear, errors = {}, {}, {}
+    for k, v in res.items():
+        if isinstance(v, str):
+            errors[k] = v
+        else:
+            bulk[k] = tuple(np.broadcast_to(v.bulk, p.shape).tolist())
+            shear[k] = tuple(np.broadcast_to(v.shear, p.shape).tolist())
+    if not bulk:
+        raise Unavailable("no EMT model is available yet: " + "; ".join(errors.values()))
+    return EmtResult(tuple(p.tolist()), RANDOM_CLOSE_PACKING_FRACTION, ISOSTATIC_COORDINATION, bulk, shear, errors)
+
+
+# --------------------------------------------------------------------------------------------------
+# Stage 2: packs (the sweep)
+# --------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class PackCase:
+    """Inputs of one pack case (everything that determines its result; hashed into the cache key).
+
+    ``pressure`` is the confining pressure [Pa]; the pack is compressed to ``pressure + pressure_shift``.
+    """
+
+    grain: tuple  # (shear_modulus [Pa], poisson_ratio [-], density [kg/m^3], name)
+    kind: str
+    n: int
+    diameters: tuple[float, float]
+    distribution: str
+    lattice: str
+    lattice_cells: int
+    protocol: str
+    pressure: float
+    seed: int
+    held_out: bool
+    options: dict  # Options.pack and Options.moduli as plain data
+    code: str
+
+    def key(self) -> str:
+        """Content hash of the inputs."""
+        return content_hash(self)
+
+
+@dataclass(frozen=True)
+class PackCaseResult:
+    """Outcome of one pack case.
+
+    ``status``: "ok", "not-converged" (kept and reported), "failed" or "unavailable" (kernel missing).
+    Pressures and moduli [Pa]; ``stiffness`` 6x6 Voigt [Pa]; ``times`` per sub-stage [s].
+    """
+
+    protocol: str
+    pressure: float
+    seed: int
+    held_out: bool
+    status: str
+    message: str = ""
+    converged: bool = False
+    achieved_pressure: float = float("nan")
+    solid_fraction: float = float("nan")
+    coordination: float = float("nan")
+    coordination_std: float = float("nan")
+    rattler_fraction: float = float("nan")
+    residual: float = float("nan")
+    iterations: int = 0
+    bulk: float = float("nan")
+    shear: float = float("nan")
+    affine_bulk: float = float("nan")
+    affine_shear: float = float("nan")
+    stiffness: tuple = ()
+    dof_per_grain: int = 0
+    n: int = 0
+    snapshot: dict = field(default_factory=dict, repr=False)
+    times: dict = field(default_factory=dict, compare=False, repr=False)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "PackCaseResult":
+        d = dict(d)
+        d["stiffness"] = tuple(tuple(r) for r in d.get("stiffness", ()))
+        return cls(**d)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+
+def pack_cases(scene: Scene, options: Options | None = None, *, preset=None) -> list[PackCase]:
+    """Every (protocol, pressure, seed) case of a scene."""
+    options = options or resolve_effects(scene)
+    g = scene.grains.grain()
+    sp = scene.pack
+    code = code_version()
+    opts = {"pack": to_jsonable(options.pack), "moduli": to_jsonable(options.moduli)}
+    n = scene.preset.pack_size if sp.kind == "random" else 0
+    cases = []
+    for protocol in sp.protocols:
+        for p in sp.all_pressures:
+            for seed in sp.seeds:
+                cases.append(
+                    PackCase(
+                        grain=(g.shear_modulus, g.poisson_ratio, g.density, g.name),
+                        kind=sp.kind,
+                        n=n,
+                        diameters=tuple(sp.diameters),
+                        distribution=sp.distribution,
+                        lattice=sp.lattice,
+                        lattice_cells=sp.lattice_cells,
+                        protocol=protocol,
+                        pressure=float(p),
+                        seed=int(seed),
+                        held_out=p in sp.held_out_pressures,
+                        options=opts,
+                        code=code,
+                    )
+                )
+    return cases
+
+
+def _isotropic(C: np.ndarray) -> tuple[float, float]:
+    """Voigt-average bulk and shear moduli of a 6x6 Voigt stiffness [Pa] (Voigt 1928)."""
+    import emt
+
+    fn = getattr(emt, "isotropic_moduli", None)
+    if fn is not None:
+        m = fn(C)
+        return float(m.bulk), float(m.shear)
+    K = (C[0, 0] + C[1, 1] + C[2, 2] + 2 * (C[0, 1] + C[1, 2] + C[0, 2])) / 9.0
+    G = (C[0, 0] + C[1, 1] + C[2, 2] - (C[0, 1] + C[1, 2] + C[0, 2]) + 3 * (C[3, 3] + C[4, 4] + C[5, 5])) / 15.0
+    return float(K), float(G)
+
+
+def run_pack_case(case: PackCase) -> PackCaseResult:
+    """Compute one pack case (module-level: runs in pool and Dask workers). Never raises for a physics or
+    availability problem: the result's ``status`` says what happened."""
+    import emt
+
+    times: dict[str, float] = {}
+    base = dict(protocol=case.protocol, pressure=case.pressure, seed=case.seed, held_out=case.held_out)
+    po, mo = case.options["pack"], case.options["moduli"]
+    try:
+        import pack
+    except Exception as exc:  # pragma: no cover - import problems are reported
+        return PackCaseResult(**base, status="unavailable", message=f"import pack: {exc}")
+    grain = emt.Grain(*case.grain[:3], name=case.grain[3])
+    t = time.perf_counter()
+    try:
+        if case.kind == "random":
+            gen = _need(pack, "random_pack")
+            if po["hydrate_fraction"] is not None:
+                state = gen(n=case.n, diameters=case.diameters, distribution=case.distribution, seed=case.seed,
+                            grains=(grain, emt.HYDRATE), material_fractions=(1 - po["hydrate_fraction"], po["hydrate_fraction"]))
+            else:
+                state = gen(n=case.n, diameters=case.diameters, distribution=case.distribution, seed=case.seed)
+        else:
+            c = case.lattice_cells
+            state = _need(pack, "lattice")(case.lattice, cells=(c, c, c), diameter=case.diameters[0])
+        times["generate"] = time.perf_counter() - t
+
+        t = time.perf_counter()
+        grains = grain if po["hydrate_fraction"] is None else (grain, emt.HYDRATE)
+        friction = po["friction"] if case.protocol == "frictional" else None
+        comp = _call(
+            _need(pack, "compress"), state, grains=grains, pressure=case.pressure + po["pressure_shift"],
+            protocol=case.protocol, force_tol=po["force_tol"], max_iterations=po["max_iterations"],
+            optional={"friction": (friction, None)} if friction is not None else None,
+        )
+        times["compress"] = time.perf_counter() - t
+        out = dict(
+            base,
+            converged=bool(comp.converged),
+            achieved_pressure=float(comp.pressure),
+            solid_fraction=float(comp.solid_fraction),
+            residual=float(comp.residual),
+            iterations=int(comp.iterations),
+            n=int(comp.state.n),
+            dof_per_grain=6 if case.protocol == "frictional" else 3,
+        )
+        status = "ok" if comp.converged else "not-converged"
+        message = "" if comp.converged else f"compress did not converge: residual {comp.residual:.3e} after {comp.iterations} iterations"
+
+        t = time.perf_counter()
+        try:
+            net = _need(pack, "contact_network")(comp.state)
+            out.update(coordination=float(net.coordination), coordination_std=float(getattr(net, "coordination_std", np.nan)),
+                       rattler_fraction=float(getattr(net, "rattler_fraction", np.nan)))
+            out["snapshot"] = _snapshot(comp.state, net)
+        except Unavailable as exc:
+            message = (message + "; " if message else "") + str(exc)
+        times["network"] = time.perf_counter() - t
+
+        t = time.perf_counter()
+        try:
+            m = _call(
+                _need(pack, "moduli"), comp.state, method=mo["method"], tangential=mo["tangential"], strain=mo["strain"],
+                optional={"geometric_stiffness": (mo["geometric_stiffness"], False)},
+            )
+            C = np.asarray(m.stiffness, dtype=float)
+            out.update(bulk=float(m.bulk), shear=float(m.shear), stiffness=tuple(map(tuple, C.tolist())),
+                       dof_per_grain=6 if mo["tangential"] else 3)
+            if getattr(m, "affine", None) is not None:
+                out["affine_bulk"], out["affine_shear"] = _isotropic(np.asarray(m.affine, dtype=float))
+        except Unavailable as exc:
+            message = (message + "; " if message else "") + str(exc)
+            status = "partial" if status == "ok" else status
+        times["moduli"] = time.perf_counter() - t
+        return PackCaseResult(**out, status=status, message=message, times=times)
+    except Unavailable as exc:
+        return PackCaseResult(**base, status="unavailable", message=str(exc), times=times)
+    except Exception as exc:
+        return PackCaseResult(**base, status="failed", message=f"{type(exc).__name__}: {exc}", times=times)
+
+
+def _snapshot(state, net) -> dict:
+    """Small plain-data picture of a pack for rendering: positions [m], radii [m], contact numbers,
+    the strongest contacts (pairs and normal forces [N])."""
+    if state.n > 5000:
+        return {}
+    snap = {"cell": np.asarray(state.cell).tolist(), "positions": np.asarray(state.positions).tolist(),
+            "radii": np.asarray(state.radii).tolist()}
+    try:
+        from pack.state import find_contacts
+
+        c = find_contacts(state)
+        i, j = np.asarray(c.i), np.asarray(c.j)
+        counts = np.bincount(np.concatenate([i, j]), minlength=state.n)
+        snap["contact_number"] = counts.tolist()
+        forces = getattr(net, "forces", None)
+        if forces is not None and np.size(forces) == np.size(i):
+            f = np.abs(np.asarray(forces, dtype=float).reshape(-1))
+            top = np.argsort(f)[::-1][: max(1, len(f) // 10)]
+            snap["chains"] = [[int(i[k]), int(j[k]), float(f[k])] for k in top]
+    except Exception:
+        pass
+    return snap
+
+
+def run_packs(scene: Scene, options: Options | None = None, *, cache=None, scheduler=None, workers=None,
+              progress=True):
+    """The pack sweep of a scene (cached). Returns a :class:`validation.sweep.SweepResult`."""
+    cases = pack_cases(scene, options)
+    return sweep(cases, run_pack_case, key=PackCase.key, decode=PackCaseResult.from_dict, cache=cache,
+                 scheduler=scheduler, workers=workers, stage="packs", progress=progress,
+                 store=lambda d: d.get("status") != "unavailable")
+
+
+# --------------------------------------------------------------------------------------------------
+# Stage 3: law
+# --------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class LawResult:
+    """A calibrated law: its JSON, fit residuals (relative rms of K and G at the fit points [-]) and the
+    held-out relative errors at pressures not used in the fit [-]."""
+
+    protocol: str
+    law_json: str
+    fit_points: int
+    fit_residual_bulk: float
+    fit_residual_shear: float
+    held_out_pressures: tuple[float, ...]
+    held_out_error_bulk: tuple[float, ...]
+    held_out_error_shear: tuple[float, ...]
+    z_evolution: bool
+
+
+def fit_law(cases: list[PackCaseResult], protocol: str, z_evolution: bool):
+    """Fit ``emt.ElasticLaw`` on the converged fit-pressure cases of one protocol; return (law, LawResult)."""
+    import emt
+
+    Law = _need(emt, "ElasticLaw")
+    use = [c for c in cases if c.protocol == protocol and c.ok and not c.held_out and np.isfinite(c.bulk)]
+    if len(use) < 2:
+        raise ValueError(f"protocol {protocol!r}: {len(use)} converged fit cases with moduli; need >= 2 to fit a law")
+    p = np.array([c.achieved_pressure for c in use])
+    phi = np.array([c.solid_fraction for c in use])
+    z = np.array([c.coordination for c in use])
+    if not z_evolution:
+        z = np.full_like(z, np.mean(z))  # effect off: Z does not follow p (held at its mean)
+    K = np.array([c.bulk for c in use])
+    G = np.array([c.shear for c in use])
+    law = Law.fit(p, phi, z, K, G)
+    m = law(p, phi, z)
+    rk = float(np.sqrt(np.mean((np.asarray(m.bulk) / K - 1) ** 2)))
+    rg = float(np.sqrt(np.mean((np.asarray(m.shear) / G - 1) ** 2)))
+    held = [c for c in cases if c.protocol == protocol and c.ok and c.held_out and np.isfinite(c.bulk)]
+    hp, hk, hg = [], [], []
+    for ph in sorted({c.pressure for c in held}):
+        group = [c for c in held if c.pressure == ph]
+        pa = float(np.mean([c.achieved_pressure for c in group]))
+        mk = float(np.mean([c.bulk for c in group]))
+        mg = float(np.mean([c.shear for c in group]))
+        pred = law(pa)  # state relations fill phi and Z: a genuine prediction
+        hp.append(ph)
+        hk.append(float(np.asarray(pred.bulk)) / mk - 1)
+        hg.append(float(np.asarray(pred.shear)) / mg - 1)
+    return law, LawResult(protocol, law.to_json(), len(use), rk, rg, tuple(hp), tuple(hk), tuple(hg), z_evolution)
+
+
+# --------------------------------------------------------------------------------------------------
+# Stage 4: columns
+# --------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ColumnResult:
+    """A soil column driven by a law: depth [m], V_S and V_P profiles [m/s], modal frequencies [Hz]
+    (simulated and reference), receiver depths [m], arrival and predicted (travel-time integral) times [s]."""
+
+    protocol: str
+    converged: bool
+    newton_iterations: int
+    depth: tuple
+    shear_speed: tuple
+    p_speed: tuple
+    mean_stress: tuple
+    frequencies: tuple
+    kinds: tuple
+    exact_frequencies: tuple
+    receivers: tuple
+    arrival_times: tuple
+    predicted_times: tuple
+    times: dict = field(compare=False)
+    message: str = ""
+
+
+def column_kwargs(scene: Scene, options: Options) -> dict:
+    """Keyword arguments of ``fem.Column`` resolved from the scene's effects and knobs."""
+    c, co = scene.column, options.column
+    return dict(height=c.height, density=c.density, dim=co.dim, elements=co.elements, order=co.order,
+                surcharge=c.surcharge, water_table=co.water_table)
+
+
+def run_column(scene: Scene, options: Options, law, protocol: str) -> ColumnResult:
+    """Geostatic state, modes and a wave run of the scene's column with ``law``."""
+    import fem
+
+    c, co = scene.column, options.column
+    times = {}
+    t = time.perf_counter()
+    Column = _need(fem, "Column")
+    col = _call(Column, law=law, **column_kwargs(scene, options),
+                optional={"gravity": (co.gravity, True), "suction_stress": (co.suction_stress, 0.0)})
+    times["build"] = time.perf_counter() - t
+    t = time.perf_counter()
+    s = _need(fem, "geostatic")(col)
+    times["geostatic"] = time.perf_counter() - t
+    depth = np.asarray(s.depth, dtype=float)
+    out = dict(protocol=protocol, converged=bool(s.converged), newton_iterations=len(getattr(s, "newton_residuals", ()) or ()),
+               depth=tuple(depth.tolist()), shear_speed=tuple(np.asarray(s.shear_speed, float).tolist()),
+               p_speed=tuple(np.asarray(s.p_speed, float).tolist()), mean_stress=tuple(np.asarray(s.mean_stress, float).tolist()))
+    msg = []
+    t = time.perf_counter()
+    freqs, kinds, exact = (), (), ()
+    try:
+        md = _need(fem, "modes")(s, k=c.modes)
+        freqs = tuple(np.asarray(md.frequencies, float).tolist())
+        kinds = tuple(str(k) for k in getattr(md, "kinds", ()))
+        ex = getattr(md, "exact_frequencies", None)
+        if ex is None and hasattr(fem, "exact_frequencies"):
+            ex = fem.exact_frequencies(s, k=c.modes)
+        exact = tuple(np.asarray(ex, float).tolist()) if ex is not None else ()
+    except Unavailable as exc:
+        msg.append(str(exc))
+    times["modes"] = time.perf_counter() - t
+    t = time.perf_counter()
+    rec = tuple(c.receivers) or tuple(np.linspace(0, c.height, 5).tolist())
+    arr, pred = (), ()
+    try:
+        kw = {"source": _need(fem, "Ricker")(frequency=c.source_frequency), "receivers": np.asarray(rec), "duration": c.duration}
+        w = _call(_need(fem, "propagate"), s, optional={"time_step": (co.time_step or None, None)}, **kw)
+        arr = tuple(np.asarray(w.arrival_times, float).tolist())
+        pred = tuple(np.asarray(w.predicted_times, float).tolist())
+    except Unavailable as exc:
+        msg.append(str(exc))
+    times["propagate"] = time.perf_counter() - t
+    return ColumnResult(**out, frequencies=freqs, kinds=kinds, exact_frequencies=exact, receivers=rec,
+                        arrival_times=arr, predicted_times=pred, times=times, message="; ".join(msg))
+
+
+# --------------------------------------------------------------------------------------------------
+# Results and run
+# --------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Results:
+    """Everything a run produced, with provenance (scene hash, package versions, seeds, timings)."""
+
+    scene: dict
+    scene_hash: str
+    versions: dict
+    code: str
+    effects: tuple
+    options: dict
+    seeds: tuple
+    stages: tuple
+    emt: EmtResult | None
+    packs: tuple
+    laws: tuple
+    columns: tuple
+    sweep: dict
+    wall_time: float = field(compare=False)
+
+    def to_json(self) -> str:
+        """JSON text of the results."""
+        import json
+
+        return json.dumps(to_jsonable(self), indent=1, sort_keys=True)
+
+    def stage(self, name: str) -> StageRecord | None:
+        for s in self.stages:
+            if s.name == name:
+                return s
+        return None
+
+
+def run(scene: Scene, *, cache: Cache | str | None = None, scheduler=None, workers=None, progress=True,
+        stages=("emt", "packs", "law", "columns")) -> Results:
+    """Run the pipeline of a scene. Stages that fail are recorded in ``Results.stages``, not raised.
+
+    Parameters
+    ----------
+    scene : Scene
+        A validated scene.
+    cache : Cache, path or None
+        Cache of finished pack cases.
+    scheduler : str, distributed.Client or None
+        Dask scheduler for the pack sweep; None: local process pool.
+    workers : int or None
+        Local workers (1: serial).
+    progress : bool
+        Progress lines on stderr.
+    stages : tuple of str
+        Stages to run (later stages are skipped when an earlier one produced nothing).
+    """
+    t0 = time.perf_counter()
+    options = resolve_effects(scene)
+    records: list[StageRecord] = []
+    emt_res, packs, laws, columns, sweep_info = None, (), (), (), {}
+    law_objs = {}
+    if "emt" in stages:
+        with _Stage("emt", records):
+            emt_res = run_emt(scene)
+    if "packs" in stages:
+        with _Stage("packs", records) as st:
+            sw = run_packs(scene, options, cache=cache, scheduler=scheduler, workers=workers, progress=progress)
+            packs = sw.results
+            sweep_info = {"computed": sw.computed, "cached": sw.cached, "wall_time": sw.wall_time, "scheduler": sw.scheduler}
+            bad = [c for c in packs if not c.ok]
+            if all(c.status == "unavailable" for c in packs):
+                raise Unavailable(packs[0].message)
+            if bad:
+                st.status = "partial"
+                st.message = f"{len(bad)}/{len(packs)} cases not ok: " + "; ".join(
+                    sorted({f"{c.status}: {c.message}" for c in bad}))[:500]
+    if "law" in stages and any(c.ok for c in packs):
+        with _Stage("law", records):
+            fitted = []
+            for protocol in scene.pack.protocols:
+                law, lr = fit_law(list(packs), protocol, options.law.z_evolution)
+                law_objs[protocol] = law
+                fitted.append(lr)
+            laws = tuple(fitted)
+    if "columns" in stages and law_objs:
+        with _Stage("columns", records):
+            columns = tuple(run_column(scene, options, law, protocol) for protocol, law in law_objs.items())
+    return Results(
+        scene=scene.to_dict(),
+        scene_hash=scene.hash,
+        versions=package_versions(),
+        code=code_version(),
+        effects=options.effects,
+        options=options.to_dict(),
+        seeds=tuple(scene.pack.seeds),
+        stages=tuple(records),
+        emt=emt_res,
+        packs=tuple(packs),
+        laws=laws,
+        columns=columns,
+        sweep=sweep_info,
+        wall_time=time.perf_counter() - t0,
+    )

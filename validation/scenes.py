@@ -1,0 +1,631 @@
+"""Scenes: the TOML description of one study, its validation on load, and the resolution of its effects.
+
+A scene names the grains, the pack (size, size distribution, protocols, pressures, seeds), the soil
+column, an explicit list of effects and the preset (the accuracy knobs). Every quantity is SI. The schema
+is documented in ``validation/scenes/README.md``; :data:`SCHEMA` below is the single source of truth
+that both the loader and that README follow.
+
+Loading validates everything: an unknown key, a wrong type or an unphysical value raises
+:class:`SceneError` (a ``ValueError``) naming the key path, the value and what is allowed. Nothing is
+silently clipped or defaulted beyond the documented defaults.
+
+Effects are resolved ONCE, here, into :class:`Options` (frozen dataclasses) that the kernels receive as
+plain arguments; no kernel ever sees a scene.
+
+Examples
+--------
+>>> scene = load_scene("quick")
+>>> scene.name
+'quick'
+>>> opts = resolve_effects(scene)
+>>> opts.pack.dof_per_grain
+6
+>>> parse_scene({"name": "x", "pack": {"sizee": 3}})
+Traceback (most recent call last):
+...
+validation.scenes.SceneError: pack.sizee: unknown key; allowed keys are diameters, distribution, held_out_pressures, kind, lattice, lattice_cells, moduli_method, pressures, protocols, seeds
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import tomllib
+from dataclasses import asdict, dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+__all__ = [
+    "SceneError",
+    "Scene",
+    "GrainsSpec",
+    "PackSpec",
+    "ColumnSpec",
+    "EffectsSpec",
+    "PresetSpec",
+    "Options",
+    "PackOptions",
+    "ModuliOptions",
+    "LawOptions",
+    "ColumnOptions",
+    "EFFECTS",
+    "load_scene",
+    "parse_scene",
+    "resolve_effects",
+    "scene_names",
+    "scene_hash",
+]
+
+EFFECTS = (
+    "tangential",
+    "friction",
+    "gravity",
+    "pore_pressure",
+    "suction",
+    "hydrate",
+    "z_evolution",
+    "geometric_stiffness",
+)
+"""Every effect a scene may switch on (``effects.enabled``)."""
+
+MATERIALS = ("glass", "quartz", "hydrate", "custom")
+PROTOCOLS = ("frictionless", "frictional")
+DISTRIBUTIONS = ("uniform", "lognormal", "binary")
+PACK_KINDS = ("random", "lattice")
+LATTICES = ("fcc", "sc")
+MODULI_METHODS = ("linear-response", "strain-probe")
+STANDARD_GRAVITY = 9.80665
+"""Standard acceleration of gravity [m/s^2] (CGPM 1901)."""
+WATER_DENSITY = 1000.0
+"""Density of pore water [kg/m^3] used for hydrostatic pore pressure."""
+
+
+class SceneError(ValueError):
+    """A scene is invalid: the message names the key path, the value and what is allowed."""
+
+
+# --------------------------------------------------------------------------------------------------
+# Schema: key -> (kind, default, constraint, description).  kind in {"str","int","float","bool",
+# "floats","ints","strs","table"}. default REQUIRED marks a mandatory key.
+# --------------------------------------------------------------------------------------------------
+REQUIRED = object()
+
+
+@dataclass(frozen=True)
+class _Key:
+    kind: str
+    default: Any
+    check: tuple  # ("range", low, high, low_inclusive, high_inclusive) | ("choice", values) | ()
+    doc: str
+    unit: str = "-"
+
+
+def _rng(lo, hi, lo_inc=False, hi_inc=False):
+    return ("range", lo, hi, lo_inc, hi_inc)
+
+
+def _choice(*values):
+    return ("choice", values)
+
+
+INF = math.inf
+
+SCHEMA: dict[str, dict[str, _Key]] = {
+    "": {
+        "name": _Key("str", REQUIRED, (), "Scene name (used in reports and file names)"),
+        "description": _Key("str", "", (), "Free text"),
+    },
+    "grains": {
+        "material": _Key("str", "glass", _choice(*MATERIALS), "Grain material; 'custom' needs the three moduli keys"),
+        "shear_modulus": _Key("float", None, _rng(0, INF), "Grain shear modulus (custom material only)", "Pa"),
+        "poisson_ratio": _Key("float", None, _rng(-1, 0.5), "Grain Poisson ratio (custom material only)"),
+        "density": _Key("float", None, _rng(0, INF), "Grain density (custom material only)", "kg/m^3"),
+    },
+    "pack": {
+        "kind": _Key("str", "random", _choice(*PACK_KINDS), "Random polydisperse pack or a crystal lattice"),
+        "diameters": _Key("floats", [0.9e-3, 1.1e-3], _rng(0, INF), "[min, max] grain diameter", "m"),
+        "distribution": _Key("str", "uniform", _choice(*DISTRIBUTIONS), "Size distribution between min and max (min = max: monodisperse)"),
+        "lattice": _Key("str", "fcc", _choice(*LATTICES), "Lattice type (kind = 'lattice' only)"),
+        "lattice_cells": _Key("int", 4, _rng(1, 64, True, True), "Unit cells per side (kind = 'lattice' only)"),
+        "protocols": _Key("strs", ["frictionless"], _choice(*PROTOCOLS), "Preparation protocols"),
+        "pressures": _Key("floats", REQUIRED, _rng(0, 1e9), "Confining pressures used in the law fit", "Pa"),
+        "held_out_pressures": _Key("floats", [], _rng(0, 1e9), "Pressures NOT used in the fit (held-out check)", "Pa"),
+        "seeds": _Key("ints", [1], _rng(0, 2**31 - 1, True, True), "Random seeds, one pack per seed"),
+        "moduli_method": _Key("str", "linear-response", _choice(*MODULI_METHODS), "How pack moduli are computed"),
+    },
+    "column": {
+        "height": _Key("float", 20.0, _rng(0, 1e4), "Column height", "m"),
+        "density": _Key("float", 2000.0, _rng(0, 1e5), "Bulk density of the soil", "kg/m^3"),
+        "dim": _Key("int", 1, _choice(1, 2, 3), "Spatial dimension of the column mesh"),
+        "order": _Key("int", 1, _choice(1, 2), "Finite-element order"),
+        "surcharge": _Key("float", 0.0, _rng(0, 1e9, True), "Vertical surcharge on the top surface", "Pa"),
+        "source_frequency": _Key("float", 20.0, _rng(0, 1e5), "Ricker source central frequency", "Hz"),
+        "duration": _Key("float", 1.0, _rng(0, 1e4), "Simulated time of the wave run", "s"),
+        "receivers": _Key("floats", [], _rng(0, INF, True), "Receiver depths (default: 5 evenly spaced)", "m"),
+        "modes": _Key("int", 4, _rng(1, 100, True, True), "Number of modal frequencies compared"),
+    },
+    "effects": {
+        "enabled": _Key("strs", [], _choice(*EFFECTS), "Explicit list of effects to simulate"),
+        "friction": _Key("float", None, _rng(0, 10, True, True), "Coulomb friction coefficient (effect 'friction')"),
+        "water_table": _Key("float", None, _rng(-INF, INF), "Depth of the water table below the top (effect 'pore_pressure'); > height means dry", "m"),
+        "suction": _Key("float", None, _rng(0, 1e9, True), "Matric suction s (effect 'suction')", "Pa"),
+        "saturation": _Key("float", None, _rng(0, 1, True, True), "Degree of saturation S_r weighting suction (effect 'suction')"),
+        "hydrate_fraction": _Key("float", None, _rng(0, 1, True, False), "Fraction of grains that are hydrate (effect 'hydrate')"),
+    },
+    "preset": {
+        "name": _Key("str", "custom", (), "Preset label (quick, standard, reference or custom)"),
+        "pack_size": _Key("int", 200, _rng(8, 10**6, True, True), "Number of grains of a random pack"),
+        "force_tol": _Key("float", 1e-8, _rng(0, 1), "Relaxation tolerance: max unbalanced force / mean contact force"),
+        "max_iterations": _Key("int", 200000, _rng(1, 10**9, True, True), "Relaxation iteration cap"),
+        "probe_strain": _Key("float", 1e-7, _rng(0, 1e-2), "Strain amplitude of the strain probe"),
+        "mesh_elements": _Key("int", 100, _rng(2, 10**6, True, True), "Elements along the column height"),
+        "time_step": _Key("float", 0.0, _rng(0, 1, True), "Time step of the wave run; 0 = solver's stable default", "s"),
+    },
+}
+
+_EFFECT_PARAMS = {
+    "friction": ("friction",),
+    "pore_pressure": ("water_table",),
+    "suction": ("suction", "saturation"),
+    "hydrate": ("hydrate_fraction",),
+}
+
+
+def _fail(path: str, value: Any, allowed: str) -> None:
+    raise SceneError(f"{path} = {value!r} is invalid; allowed: {allowed}")
+
+
+def _check_scalar(path: str, kind: str, value: Any, check: tuple) -> Any:
+    if kind == "str":
+        if not isinstance(value, str):
+            _fail(path, value, "a string")
+    elif kind == "bool":
+        if not isinstance(value, bool):
+            _fail(path, value, "true or false")
+    elif kind == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            _fail(path, value, "an integer")
+    elif kind == "float":
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            _fail(path, value, "a number")
+        value = float(value)
+        if not math.isfinite(value):
+            _fail(path, value, "a finite number")
+    if check and check[0] == "range":
+        _, lo, hi, lo_inc, hi_inc = check
+        ok = (value >= lo if lo_inc else value > lo) and (value <= hi if hi_inc else value < hi)
+        if not ok:
+            _fail(path, value, f"{'[' if lo_inc else '('}{lo:g}, {hi:g}{']' if hi_inc else ')'}")
+    elif check and check[0] == "choice":
+        if value not in check[1]:
+            _fail(path, value, "one of " + ", ".join(repr(v) for v in check[1]))
+    return value
+
+
+def _check_value(path: str, key: _Key, value: Any) -> Any:
+    if key.kind in ("floats", "ints", "strs"):
+        if not isinstance(value, list):
+            _fail(path, value, f"a list of {'numbers' if key.kind == 'floats' else key.kind[:-1] + 's'}")
+        scalar = {"floats": "float", "ints": "int", "strs": "str"}[key.kind]
+        out = [_check_scalar(f"{path}[{i}]", scalar, v, key.check) for i, v in enumerate(value)]
+        if len(set(out)) != len(out):
+            _fail(path, value, "a list without repeated entries")
+        return out
+    return _check_scalar(path, key.kind, value, key.check)
+
+
+def _read_table(data: Any, section: str) -> dict[str, Any]:
+    schema = SCHEMA[section]
+    prefix = f"{section}." if section else ""
+    if not isinstance(data, dict):
+        _fail(section, data, "a table")
+    out = {}
+    for k, v in data.items():
+        if k not in schema:
+            if section == "" and k in SCHEMA:
+                continue
+            allowed = sorted(schema) + (sorted(s for s in SCHEMA if s) if section == "" else [])
+            raise SceneError(f"{prefix}{k}: unknown key; allowed keys are {', '.join(allowed)}")
+        out[k] = _check_value(prefix + k, schema[k], v)
+    for k, key in schema.items():
+        if k not in out:
+            if key.default is REQUIRED:
+                raise SceneError(f"{prefix}{k}: missing required key ({key.doc})")
+            out[k] = list(key.default) if isinstance(key.default, list) else key.default
+    return out
+
+
+# --------------------------------------------------------------------------------------------------
+# Specs
+# --------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class GrainsSpec:
+    """Grain material. ``shear_modulus`` [Pa], ``poisson_ratio`` [-], ``density`` [kg/m^3] (custom only)."""
+
+    material: str
+    shear_modulus: float | None
+    poisson_ratio: float | None
+    density: float | None
+
+    def grain(self):
+        """The :class:`emt.Grain` this spec names."""
+        import emt
+
+        if self.material == "custom":
+            return emt.Grain(self.shear_modulus, self.poisson_ratio, self.density, name="custom")
+        return {"glass": emt.GLASS, "quartz": emt.QUARTZ, "hydrate": emt.HYDRATE}[self.material]
+
+
+@dataclass(frozen=True)
+class PackSpec:
+    """The packs of a scene: sizes [m], protocols, pressures [Pa] and seeds."""
+
+    kind: str
+    diameters: tuple[float, float]
+    distribution: str
+    lattice: str
+    lattice_cells: int
+    protocols: tuple[str, ...]
+    pressures: tuple[float, ...]
+    held_out_pressures: tuple[float, ...]
+    seeds: tuple[int, ...]
+    moduli_method: str
+
+    @property
+    def all_pressures(self) -> tuple[float, ...]:
+        """Fit and held-out pressures, ascending [Pa]."""
+        return tuple(sorted(set(self.pressures) | set(self.held_out_pressures)))
+
+
+@dataclass(frozen=True)
+class ColumnSpec:
+    """The soil column: height [m], density [kg/m^3], surcharge [Pa], source frequency [Hz], duration [s]."""
+
+    height: float
+    density: float
+    dim: int
+    order: int
+    surcharge: float
+    source_frequency: float
+    duration: float
+    receivers: tuple[float, ...]
+    modes: int
+
+
+@dataclass(frozen=True)
+class EffectsSpec:
+    """The explicit list of effects and their strengths (None when the effect is off)."""
+
+    enabled: tuple[str, ...]
+    friction: float | None
+    water_table: float | None
+    suction: float | None
+    saturation: float | None
+    hydrate_fraction: float | None
+
+    def __contains__(self, effect: str) -> bool:
+        return effect in self.enabled
+
+
+@dataclass(frozen=True)
+class PresetSpec:
+    """Accuracy knobs: pack size [-], force tolerance [-], probe strain [-], mesh elements [-], time step [s]."""
+
+    name: str
+    pack_size: int
+    force_tol: float
+    max_iterations: int
+    probe_strain: float
+    mesh_elements: int
+    time_step: float
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A validated scene. Build with :func:`load_scene` or :func:`parse_scene`."""
+
+    name: str
+    description: str
+    grains: GrainsSpec
+    pack: PackSpec
+    column: ColumnSpec
+    effects: EffectsSpec
+    preset: PresetSpec
+    source: str = field(default="<dict>", compare=False)
+
+    def to_dict(self) -> dict:
+        """Plain-data form (JSON/TOML friendly) that :func:`parse_scene` accepts back."""
+        d = asdict(self)
+        d.pop("source")
+        for sec in ("grains", "effects", "column", "pack", "preset"):
+            d[sec] = {k: (list(v) if isinstance(v, tuple) else v) for k, v in d[sec].items() if v is not None}
+        return d
+
+    @property
+    def hash(self) -> str:
+        """Content hash of the scene (sha256 of its canonical JSON), first 16 hex digits."""
+        return scene_hash(self)
+
+    def with_preset(self, **knobs) -> "Scene":
+        """A copy with some preset knobs replaced (validated like a loaded scene)."""
+        d = self.to_dict()
+        d["preset"].update(knobs)
+        return parse_scene(d, source=self.source)
+
+    def replace(self, section: str, **values) -> "Scene":
+        """A copy with keys of one section replaced (validated like a loaded scene)."""
+        d = self.to_dict()
+        if section:
+            d[section].update(values)
+        else:
+            d.update(values)
+        return parse_scene(d, source=self.source)
+
+
+def scene_hash(scene: Scene) -> str:
+    """Content hash of a scene's canonical JSON (sorted keys), sha256, first 16 hex digits."""
+    text = json.dumps(scene.to_dict(), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def parse_scene(data: dict, source: str = "<dict>") -> Scene:
+    """Validate a scene given as plain data (a parsed TOML document) and build a :class:`Scene`.
+
+    Raises
+    ------
+    SceneError
+        Unknown key, wrong type, unphysical value or inconsistent combination; the message names the
+        key path, the offending value and what is allowed.
+    """
+    top = _read_table(data, "")
+    sections = {}
+    for sec in SCHEMA:
+        if not sec:
+            continue
+        raw = data.get(sec, {})
+        sections[sec] = _read_table(raw, sec)
+
+    g = sections["grains"]
+    custom_keys = ("shear_modulus", "poisson_ratio", "density")
+    if g["material"] == "custom":
+        for k in custom_keys:
+            if g[k] is None:
+                raise SceneError(f"grains.{k}: missing; required when grains.material = 'custom'")
+    else:
+        for k in custom_keys:
+            if g[k] is not None:
+                raise SceneError(
+                    f"grains.{k} = {g[k]!r} is invalid; allowed only with grains.material = 'custom' "
+                    f"(material {g['material']!r} fixes its moduli)"
+                )
+
+    p = sections["pack"]
+    if len(p["diameters"]) != 2 or p["diameters"][0] > p["diameters"][1]:
+        _fail("pack.diameters", p["diameters"], "two diameters [min, max] [m] with min <= max")
+    if p["diameters"][1] > 10 * p["diameters"][0]:
+        _fail("pack.diameters", p["diameters"], "a size ratio max/min <= 10")
+    for k in ("protocols", "pressures", "seeds"):
+        if not p[k]:
+            _fail(f"pack.{k}", p[k], "a non-empty list")
+    clash = sorted(set(p["pressures"]) & set(p["held_out_pressures"]))
+    if clash:
+        _fail("pack.held_out_pressures", p["held_out_pressures"], f"pressures not already in pack.pressures (repeated: {clash})")
+
+    e = sections["effects"]
+    enabled = e["enabled"]
+    for effect, params in _EFFECT_PARAMS.items():
+        for k in params:
+            if effect in enabled and e[k] is None:
+                raise SceneError(f"effects.{k}: missing; required because effect {effect!r} is in effects.enabled")
+            if effect not in enabled and e[k] is not None:
+                raise SceneError(
+                    f"effects.{k} = {e[k]!r} is invalid; allowed only when {effect!r} is in effects.enabled "
+                    f"(an effect that is off takes no parameters)"
+                )
+    if "frictional" in p["protocols"] and "friction" not in enabled:
+        _fail("pack.protocols", p["protocols"], "'frictional' only when 'friction' is in effects.enabled")
+    if "friction" in enabled and "frictional" not in p["protocols"]:
+        _fail("effects.enabled", enabled, "'friction' only with 'frictional' in pack.protocols")
+    if "friction" in enabled and "tangential" not in enabled:
+        _fail("effects.enabled", enabled, "'friction' needs 'tangential' (Coulomb sliding acts on the Mindlin springs)")
+    if "pore_pressure" in enabled and "gravity" not in enabled:
+        _fail("effects.enabled", enabled, "'pore_pressure' needs 'gravity' (hydrostatic pore water)")
+    if p["kind"] == "lattice" and len(p["seeds"]) > 1:
+        _fail("pack.seeds", p["seeds"], "a single seed for a lattice pack (it is deterministic)")
+
+    c = sections["column"]
+    for i, z in enumerate(c["receivers"]):
+        if z > c["height"]:
+            _fail(f"column.receivers[{i}]", z, f"a depth in [0, column.height = {c['height']:g}] [m]")
+
+    return Scene(
+        name=top["name"],
+        description=top["description"],
+        grains=GrainsSpec(**g),
+        pack=PackSpec(
+            **{k: (tuple(v) if isinstance(v, list) else v) for k, v in p.items()},
+        ),
+        column=ColumnSpec(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in c.items()}),
+        effects=EffectsSpec(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in e.items()}),
+        preset=PresetSpec(**sections["preset"]),
+        source=source,
+    )
+
+
+def scene_names() -> list[str]:
+    """Names of the scenes shipped in ``validation/scenes/``."""
+    root = resources.files("validation") / "scenes"
+    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
+
+
+def load_scene(path_or_name: str | Path) -> Scene:
+    """Load and validate a scene from a TOML file path, or by the name of a shipped scene ("quick").
+
+    Parameters
+    ----------
+    path_or_name : str or Path
+        A path to a ``.toml`` file, or the name of a scene in ``validation/scenes/``.
+
+    Raises
+    ------
+    SceneError
+        The file is missing, is not valid TOML, or fails validation.
+    """
+    text_path = Path(path_or_name)
+    if not text_path.suffix and not text_path.exists():
+        res = resources.files("validation") / "scenes" / f"{path_or_name}.toml"
+        if not res.is_file():
+            raise SceneError(f"scene {str(path_or_name)!r} is neither a file nor a shipped scene; shipped: {', '.join(scene_names())}")
+        text, source = res.read_text(), f"validation/scenes/{path_or_name}.toml"
+    else:
+        if not text_path.is_file():
+            raise SceneError(f"scene file {str(text_path)!r} does not exist")
+        text, source = text_path.read_text(), str(text_path)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"{source}: not valid TOML ({exc})") from None
+    try:
+        return parse_scene(data, source=source)
+    except SceneError as exc:
+        raise SceneError(f"{source}: {exc}") from None
+
+
+# --------------------------------------------------------------------------------------------------
+# Effects -> explicit kernel options
+# --------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class PackOptions:
+    """What the pack kernels run.
+
+    Attributes
+    ----------
+    tangential : bool
+        Mindlin tangential springs and grain rotations (6 dof per grain) or central forces only (3).
+    friction : float or None
+        Coulomb friction coefficient for the 'frictional' protocol [-]; None: no sliding law at all.
+    hydrate_fraction : float or None
+        Number fraction of grains made of hydrate [-]; None: single-material pack (no second material).
+    pressure_shift : float
+        Added to every confining pressure to get the effective (intergranular) pressure the pack is
+        compressed to [Pa]: S_r s from Bishop's effective stress (S4 eq. 38); 0 without suction.
+    force_tol, max_iterations : float, int
+        Relaxation accuracy knobs.
+    """
+
+    tangential: bool
+    friction: float | None
+    hydrate_fraction: float | None
+    pressure_shift: float
+    force_tol: float
+    max_iterations: int
+
+    @property
+    def dof_per_grain(self) -> int:
+        """Degrees of freedom per grain: 6 with rotations (tangential springs), else 3."""
+        return 6 if self.tangential else 3
+
+
+@dataclass(frozen=True)
+class ModuliOptions:
+    """What the moduli kernel runs: method, tangential stiffness, geometric (stress) stiffness, probe strain [-]."""
+
+    method: str
+    tangential: bool
+    geometric_stiffness: bool
+    strain: float
+
+
+@dataclass(frozen=True)
+class LawOptions:
+    """How the elastic law is fitted: Z follows p (z_evolution) or is held at its mean."""
+
+    z_evolution: bool
+
+
+@dataclass(frozen=True)
+class ColumnOptions:
+    """What the column kernels run.
+
+    Attributes
+    ----------
+    gravity : bool
+        Self-weight: geostatic Newton solve. Off: uniform stress from the surcharge / reference, no Newton.
+    water_table : float or None
+        Depth of the water table [m]; None: dry column (no pore-pressure term at all).
+    suction_stress : float
+        S_r s added to the mean effective stress [Pa] (Bishop, S4 eq. 38); 0 without suction.
+    elements, order, dim, time_step : int, int, int, float
+        Discretisation knobs (time step [s]; 0 = solver default).
+    """
+
+    gravity: bool
+    water_table: float | None
+    suction_stress: float
+    elements: int
+    order: int
+    dim: int
+    time_step: float
+
+
+@dataclass(frozen=True)
+class Options:
+    """All kernel options of a scene, resolved once from its effects."""
+
+    effects: tuple[str, ...]
+    pack: PackOptions
+    moduli: ModuliOptions
+    law: LawOptions
+    column: ColumnOptions
+
+    def to_dict(self) -> dict:
+        """Plain data (for hashing and JSON)."""
+        return asdict(self)
+
+
+def resolve_effects(scene: Scene) -> Options:
+    """Resolve a scene's effects into explicit kernel options (done once per scene).
+
+    An effect that is off produces no option at all (None / False / 0 with nothing computed for it);
+    an effect on at zero strength produces the same kernel call as the effect off wherever the physics
+    makes the two identical.
+
+    Examples
+    --------
+    >>> s = load_scene("quick")
+    >>> o = resolve_effects(s)
+    >>> o.pack.friction, o.column.gravity, o.column.water_table, o.moduli.geometric_stiffness
+    (0.3, True, None, False)
+    """
+    e = scene.effects
+    pr = scene.preset
+    suction_stress = (e.saturation * e.suction) if "suction" in e else 0.0  # Bishop: S_r s (S4 eq. 38)
+    return Options(
+        effects=tuple(sorted(e.enabled)),
+        pack=PackOptions(
+            tangential="tangential" in e,
+            friction=e.friction if "friction" in e else None,
+            hydrate_fraction=e.hydrate_fraction if "hydrate" in e else None,
+            pressure_shift=suction_stress,
+            force_tol=pr.force_tol,
+            max_iterations=pr.max_iterations,
+        ),
+        moduli=ModuliOptions(
+            method=scene.pack.moduli_method,
+            tangential="tangential" in e,
+            geometric_stiffness="geometric_stiffness" in e,
+            strain=pr.probe_strain,
+        ),
+        law=LawOptions(z_evolution="z_evolution" in e),
+        column=ColumnOptions(
+            gravity="gravity" in e,
+            water_table=e.water_table if "pore_pressure" in e else None,
+            suction_stress=suction_stress,
+            elements=pr.mesh_elements,
+            order=scene.column.order,
+            dim=scene.column.dim,
+            time_step=pr.time_step,
+        ),
+    )

@@ -1,0 +1,176 @@
+"""Studies the report runs next to a scene's pipeline: the FCC lattice wave test, accuracy-vs-time per
+knob, hard cases and the rendered column. Each study stores plain data in ``ctx.extra``; a study whose
+kernels are missing stores the reason instead, never raises.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+import traceback
+
+import numpy as np
+
+from validation.pipeline import PackCase, PackCaseResult, pack_cases, run_pack_case, _need, Unavailable
+from validation.sweep import Progress, sweep
+
+__all__ = ["run_studies", "fcc_wave_study", "accuracy_study", "hard_cases"]
+
+FCC_CELLS = 4
+"""FCC unit cells per side of the wave-test lattice (4^3 x 4 = 256 grains): long enough for a clean
+arrival, small enough for the quick preset."""
+FCC_PRESSURE = 1e5
+"""Confining pressure of the FCC wave test [Pa]."""
+
+
+def _err(exc: Exception) -> str:
+    return f"{type(exc).__name__}: {exc}"
+
+
+def run_studies(ctx) -> None:
+    """Run every study, storing results (or reasons) in ``ctx.extra``."""
+    for name, fn in (("fcc", fcc_wave_study), ("accuracy", accuracy_study), ("hard", hard_cases),
+                     ("column_render", column_render)):
+        t = time.perf_counter()
+        try:
+            ctx.extra[name] = fn(ctx)
+        except Exception as exc:
+            ctx.extra[name] = None
+            ctx.extra[f"{name}_error"] = _err(exc) + " | " + traceback.format_exc().strip().splitlines()[-2][:200]
+        ctx.extra.setdefault("study_times", {})[name] = time.perf_counter() - t
+
+
+def fcc_wave_study(ctx):
+    """DEM wave speeds of a compressed FCC lattice along [001] vs emt.lattice_stiffness: [(mode, dem, theory)]."""
+    import emt
+    import pack
+
+    grain = ctx.scene.grains.grain()
+    wave = getattr(pack, "wave_test", None)
+    lat = getattr(emt, "lattice_stiffness", None)
+    if wave is None or lat is None:
+        return "pack.wave_test or emt.lattice_stiffness not available yet"
+    state = pack.lattice("fcc", cells=(FCC_CELLS,) * 3, diameter=ctx.scene.pack.diameters[1])
+    comp = pack.compress(state, grains=grain, pressure=FCC_PRESSURE, protocol="frictionless",
+                         force_tol=ctx.scene.preset.force_tol, max_iterations=ctx.scene.preset.max_iterations)
+    C = np.asarray(lat("fcc", grain, FCC_PRESSURE, tangential=True))
+    rho = grain.density * comp.solid_fraction
+    out = []
+    for mode, c in (("P", C[2, 2]), ("S", C[3, 3])):
+        w = wave(comp.state, direction=(0, 0, 1), mode=mode)
+        out.append((mode, float(w.speed), float(np.sqrt(c / rho))))
+    return out
+
+
+def _knob_points(ctx, knob, values, base_case: PackCase, quantity="shear"):
+    """Run one pack case per knob value (cached); error of ``quantity`` vs the most accurate value."""
+    cases = []
+    for v in values:
+        opts = {"pack": dict(base_case.options["pack"]), "moduli": dict(base_case.options["moduli"])}
+        c = base_case
+        if knob == "pack_size":
+            c = dataclasses.replace(base_case, n=int(v))
+        elif knob == "force_tol":
+            opts["pack"]["force_tol"] = float(v)
+            c = dataclasses.replace(base_case, options=opts)
+        elif knob == "probe_strain":
+            opts["moduli"]["strain"] = float(v)
+            opts["moduli"]["method"] = "strain-probe"
+            c = dataclasses.replace(base_case, options=opts)
+        cases.append(c)
+    sw = sweep(cases, run_pack_case, key=PackCase.key, decode=PackCaseResult.from_dict, cache=ctx.cache,
+               scheduler=ctx.scheduler, workers=ctx.workers, stage=f"accuracy:{knob}", progress=ctx.progress,
+               store=lambda d: d.get("status") != "unavailable")
+    res = sw.results
+    ref = getattr(res[-1], quantity)
+    pts = []
+    for v, r in zip(values, res):
+        pts.append({"value": v, "error": abs(getattr(r, quantity) / ref - 1) if np.isfinite(ref) else float("nan"),
+                    "time": sum(r.times.values()) if r.times else float("nan"), "what": f"pack {quantity} modulus",
+                    "status": r.status})
+    return pts
+
+
+def accuracy_study(ctx):
+    """Error vs wall time per knob: pack size, force tolerance, probe strain (pack), mesh size (column)."""
+    scene = ctx.scene
+    base = [c for c in pack_cases(scene) if not c.held_out]
+    base = base[len(base) // 2]
+    n = scene.preset.pack_size
+    out = {}
+    out["pack_size"] = _knob_points(ctx, "pack_size", [max(50, n // 4), max(100, n // 2), n], base)
+    tol = scene.preset.force_tol
+    out["force_tol"] = _knob_points(ctx, "force_tol", [tol * 1e2, tol * 1e1, tol, tol * 1e-2], base)
+    out["probe_strain"] = _knob_points(ctx, "probe_strain", [1e-4, 1e-5, 1e-6, 1e-7], base)
+    return out
+
+
+HARD_CASES = (
+    ("low pressure 1 kPa", dict(pressure=1e3)),
+    ("high pressure 10 MPa", dict(pressure=1e7)),
+    ("wide sizes (ratio 3, binary)", dict(diameters=(0.6e-3, 1.8e-3), distribution="binary")),
+    ("high friction mu = 1", dict(protocol="frictional", friction=1.0)),
+)
+
+
+def hard_cases(ctx):
+    """Cases near the edges of validity: converged, residual, time and a verdict for each."""
+    scene = ctx.scene
+    base = pack_cases(scene)[0]
+    cases, names = [], []
+    for name, mod in HARD_CASES:
+        mod = dict(mod)
+        c = base
+        if "friction" in mod:
+            if base.options["pack"]["friction"] is None:
+                continue
+            opts = {"pack": dict(base.options["pack"], friction=mod.pop("friction")), "moduli": dict(base.options["moduli"])}
+            c = dataclasses.replace(c, options=opts)
+        c = dataclasses.replace(c, **mod)
+        cases.append(c)
+        names.append(name)
+    sw = sweep(cases, run_pack_case, key=PackCase.key, decode=PackCaseResult.from_dict, cache=ctx.cache,
+               scheduler=ctx.scheduler, workers=ctx.workers, stage="hard cases", progress=ctx.progress,
+               store=lambda d: d.get("status") != "unavailable")
+    out = []
+    for name, r in zip(names, sw.results):
+        if r.status == "unavailable":
+            verdict = "not available"
+        elif r.ok and np.isfinite(r.shear) and r.shear > 0:
+            verdict = "ok"
+        elif r.ok:
+            verdict = "converged, no positive shear modulus"
+        else:
+            verdict = "not converged"
+        out.append({"name": name, "converged": r.converged, "residual": r.residual, "iterations": r.iterations,
+                    "time": sum(r.times.values()) if r.times else float("nan"), "verdict": verdict,
+                    "detail": r.message[:120]})
+    return out
+
+
+def column_render(ctx):
+    """A rendered column (fem's renderer, explicit path), as an HTML fragment."""
+    import html as _html
+
+    import fem
+
+    render = getattr(fem, "render", None) or getattr(fem, "render_column", None)
+    if render is None or not ctx.results.columns:
+        return '<p class="note">Rendered column: not available (fem.render / a column result missing).</p>'
+    from validation.report import _img_file
+
+    try:
+        import emt
+
+        from validation.pipeline import column_kwargs
+        from validation.scenes import resolve_effects
+
+        law = emt.ElasticLaw.from_json(ctx.results.laws[0].law_json)
+        col = fem.Column(law=law, **column_kwargs(ctx.scene, resolve_effects(ctx.scene)))
+        s = fem.geostatic(col)
+        path = ctx.out / "figures" / "column.png"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        render(s, path)
+        return "<p>Column coloured by shear-wave speed:</p>" + _img_file(path)
+    except Exception as exc:
+        return f'<p class="note">Rendered column: rendering unavailable ({_html.escape(_err(exc))}).</p>'

@@ -95,6 +95,8 @@ class LawResiduals:
         Largest absolute relative residual of K and G [-].
     points : int
         Number of calibration points.
+    notes : str
+        What the fit had to simplify (reduced c(Z) degree, fixed or zero Z(p) exponent); "" if nothing.
     """
 
     bulk_rms: float
@@ -104,6 +106,7 @@ class LawResiduals:
     bulk_max: float
     shear_max: float
     points: int
+    notes: str = ""
 
 
 @dataclass(frozen=True)
@@ -184,6 +187,16 @@ class ElasticLaw:
             degree: int = 2) -> "ElasticLaw":
         """Fit the law to pack results (arrays of equal length, one entry per relaxed pack).
 
+        What is fitted, in order (each step documented in ``residuals.notes`` when it falls back):
+
+        1. c_K, c_G: weighted linear least squares on relative errors; the degree is reduced to
+           (number of distinct coordinations - 1) when the data cannot determine more.
+        2. Z(p) = Z_0 + (p/p*)^b: relative nonlinear least squares with b >= 0. With only 2 distinct
+           pressures b is fixed at 1/3 (S4 eq. 34) and (Z_0, p*) follow by linear least squares. When the
+           coordination does not grow with pressure (or takes one value, e.g. the ``z_evolution`` effect
+           off), the constrained optimum is b = 0: Z is the constant Z_0 + 1 (p* = 1 Pa, immaterial).
+        3. phi(p) = phi_0 + c_phi p^(2/3): linear least squares (c_phi = 0 with a single pressure).
+
         Parameters
         ----------
         pressure : array_like
@@ -195,9 +208,9 @@ class ElasticLaw:
         bulk, shear : array_like
             Measured moduli [Pa], > 0.
         grain : Grain
-            Grain material of the packs (default :data:`emt.GLASS`).
+            Grain material of the packs (default :data:`emt.GLASS`); sets the EMT prefactors.
         degree : int
-            Degree m of the polynomial c(Z) in 3/Z (0 = constant factor), >= 0.
+            Highest degree m of the polynomial c(Z) in 3/Z (0 = constant factor), >= 0.
 
         Returns
         -------
@@ -207,8 +220,7 @@ class ElasticLaw:
         Raises
         ------
         ValueError
-            On bad input, too few points (need >= max(degree + 1, 3)), fewer than 3 distinct pressures,
-            fewer than degree + 1 distinct coordinations, or a coordination that does not grow with pressure.
+            On bad input (non-finite, out of range, mismatched lengths) or fewer than 2 points.
         """
         p = as_float_array("pressure", pressure).ravel()
         arrays = [p]
@@ -221,9 +233,8 @@ class ElasticLaw:
         p, phi, z, k, g = arrays
         if not (isinstance(degree, (int, np.integer)) and degree >= 0):
             raise ValueError(f"degree = {degree!r} must be an integer >= 0")
-        need = max(degree + 1, 3)
-        if p.size < need:
-            raise ValueError(f"need at least {need} calibration points, got {p.size}")
+        if p.size < 2:
+            raise ValueError(f"need at least 2 calibration points, got {p.size}")
         if np.any(p <= 0):
             raise ValueError(f"pressure = {float(p[p <= 0][0])!r} must be > 0 [Pa] for calibration")
         check_solid_fraction(phi)
@@ -231,16 +242,15 @@ class ElasticLaw:
         for name, a in (("bulk", k), ("shear", g)):
             if np.any(a <= 0):
                 raise ValueError(f"{name} = {float(a[a <= 0][0])!r} must be > 0 [Pa]")
-        if np.unique(p).size < 3:
-            raise ValueError("need at least 3 distinct pressures to fit Z(p)")
-        if np.unique(z).size < degree + 1:
-            raise ValueError(f"coordination takes {np.unique(z).size} distinct values; a degree-{degree} c(Z) "
-                             f"needs at least {degree + 1} (lower degree)")
+        notes = []
+        n_z = np.unique(z).size
+        used = min(int(degree), n_z - 1, p.size - 1)
+        if used < degree:
+            notes.append(f"c(Z) degree reduced from {degree} to {used}: {n_z} distinct coordinations")
 
         ak, ag = emt_prefactors(grain)
         base = np.cbrt((phi * z) ** 2 * p)
-        x = 3.0 / z
-        vander = np.vander(x, degree + 1, increasing=True)
+        vander = np.vander(3.0 / z, used + 1, increasing=True)
 
         def fit_factor(ratio):
             # minimise sum ((V c - r) / r)^2: rows scaled by 1/r.
@@ -250,11 +260,18 @@ class ElasticLaw:
         ck = fit_factor(k / (ak * base))
         cg = fit_factor(g / (ag * base))
 
-        z0, pstar, b = _fit_coordination(p, z)
-        design = np.column_stack([np.ones_like(p), np.cbrt(p) ** 2])
-        (phi0, cphi), *_ = np.linalg.lstsq(design, phi, rcond=None)
+        z0, pstar, b, znote = _fit_coordination(p, z)
+        if znote:
+            notes.append(znote)
+        if np.unique(p).size == 1:
+            phi0, cphi = float(np.mean(phi)), 0.0
+            notes.append("phi(p) constant: a single pressure")
+        else:
+            design = np.column_stack([np.ones_like(p), np.cbrt(p) ** 2])
+            (phi0, cphi), *_ = np.linalg.lstsq(design, phi, rcond=None)
 
-        law = cls(grain, ck, cg, z0, pstar, b, float(phi0), float(cphi), (float(p.min()), float(p.max())))
+        prange = (float(p.min()), float(p.max()))
+        law = cls(grain, ck, cg, z0, pstar, b, float(phi0), float(cphi), prange)
         m = law(p, solid_fraction=phi, coordination=z)
         rk = m.bulk / k - 1.0
         rg = m.shear / g - 1.0
@@ -262,8 +279,8 @@ class ElasticLaw:
         rphi = law.solid_fraction(p) / phi - 1.0
         rms = lambda r: float(np.sqrt(np.mean(r * r)))  # noqa: E731
         residuals = LawResiduals(rms(rk), rms(rg), rms(rz), rms(rphi), float(np.max(np.abs(rk))),
-                                 float(np.max(np.abs(rg))), int(p.size))
-        return cls(grain, ck, cg, z0, pstar, b, float(phi0), float(cphi), law.pressure_range, residuals)
+                                 float(np.max(np.abs(rg))), int(p.size), "; ".join(notes))
+        return cls(grain, ck, cg, z0, pstar, b, float(phi0), float(cphi), prange, residuals)
 
     # ------------------------------------------------------------------ state relations
     def _coordination(self, p: np.ndarray) -> np.ndarray:
@@ -441,35 +458,53 @@ class ElasticLaw:
         )
 
 
-def _fit_coordination(p: np.ndarray, z: np.ndarray) -> tuple[float, float, float]:
-    """Least-squares (relative) fit of Z = Z0 + (p/p*)^b; returns (Z0, p*, b)."""
-    zmin = float(z.min())
+def _fit_coordination(p: np.ndarray, z: np.ndarray) -> tuple[float, float, float, str]:
+    """Relative least-squares fit of Z = Z0 + (p/p*)^b with b >= 0; returns (Z0, p*, b, note)."""
+
+    def constant(why):
+        # optimum of sum ((c / z) - 1)^2 over a constant c; b = 0 makes (p/p*)^b = 1 exactly
+        c = float(np.sum(1.0 / z) / np.sum(1.0 / z**2))
+        return c - 1.0, 1.0, 0.0, f"Z(p) constant ({why})"
+
+    if np.unique(z).size == 1:
+        return constant("a single coordination value")
     logp = np.log(p)
+    if np.unique(p).size == 2:
+        b = 1.0 / 3.0
+        w = 1.0 / z
+        design = np.column_stack([np.ones_like(p), np.exp(b * logp)]) * w[:, None]
+        (z0, s), *_ = np.linalg.lstsq(design, np.ones_like(p), rcond=None)
+        if not s > 0:
+            return constant("coordination does not increase with pressure")
+        return float(z0), float(s ** (-1.0 / b)), b, "Z(p) exponent fixed at 1/3 (S4 eq. 34): 2 distinct pressures"
+    if np.unique(p).size == 1:
+        return constant("a single pressure")
+    zmin = float(z.min())
 
     def inner(z0):
         y = np.log(np.maximum(z - z0, 1e-300))
         slope, intercept = np.polyfit(logp, y, 1)
-        b = slope
-        pstar = np.exp(-intercept / b) if b != 0 else 1.0
-        return b, pstar
+        return slope, intercept
 
     def objective(z0):
-        b, pstar = inner(z0)
-        model = z0 + np.exp(b * (logp - np.log(pstar)))
+        slope, intercept = inner(z0)
+        model = z0 + np.exp(slope * logp + intercept)
         return float(np.sum((model / z - 1.0) ** 2))
 
     upper = zmin - 1e-9 * max(zmin, 1.0)
     candidates = np.linspace(0.0, upper, 41)
-    values = [objective(c) for c in candidates]
-    z0 = float(candidates[int(np.argmin(values))])
-    b, pstar = inner(z0)
-    if not (b > 0 and np.isfinite(pstar)):
-        raise ValueError("coordination does not increase with pressure; cannot fit Z(p) = Z0 + (p/p*)^b")
+    z0 = float(candidates[int(np.argmin([objective(c) for c in candidates]))])
+    slope, intercept = inner(z0)
+    if not slope > 0:
+        return constant("coordination does not increase with pressure")
 
     def resid(theta):
         z0_, logps, b_ = theta
         return (z0_ + np.exp(b_ * (logp - logps))) / z - 1.0
 
-    sol = optimize.least_squares(resid, [z0, np.log(pstar), b], method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
-    z0_, logps, b_ = sol.x
-    return float(z0_), float(np.exp(logps)), float(b_)
+    sol = optimize.least_squares(resid, [z0, -intercept / slope, slope], method="lm",
+                                 xtol=1e-15, ftol=1e-15, gtol=1e-15)
+    z0_, logps, b_ = (float(v) for v in sol.x)
+    if not (b_ > 0 and np.isfinite(logps)):
+        return constant("coordination does not increase with pressure")
+    return z0_, float(np.exp(logps)), b_, ""

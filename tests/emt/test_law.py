@@ -139,9 +139,18 @@ def test_fit_rejects_mismatched_lengths():
         ElasticLaw.fit(p, phi[:-1], z, k, g)
 
 
-def test_fit_rejects_too_few_pressures():
-    p, phi, z, k, g = _synthetic(p=np.array([1e4, 1e4, 1e5, 1e5]))
-    with pytest.raises(ValueError, match="distinct pressures"):
+def test_fit_with_two_pressures_fixes_exponent_at_one_third():
+    law0 = ElasticLaw.hertz_mindlin(GLASS)            # Z = 6 + (p / 6e4)^(1/3), S4 eq. 34
+    p, phi, z, k, g = _synthetic(law0, p=np.array([1e4, 1e4, 1e6, 1e6]))
+    law = ElasticLaw.fit(p, phi, z, k, g, grain=GLASS)
+    assert law.coordination_exponent == 1.0 / 3.0
+    assert (law.coordination_offset, law.coordination_pressure) == pytest.approx((6.0, 6e4), rel=RECOVERY_RTOL)
+    assert "2 distinct pressures" in law.residuals.notes
+
+
+def test_fit_rejects_single_point():
+    p, phi, z, k, g = _synthetic(p=np.array([1e5]))
+    with pytest.raises(ValueError, match="at least 2"):
         ElasticLaw.fit(p, phi, z, k, g)
 
 
@@ -153,14 +162,31 @@ def test_fit_rejects_non_positive_modulus():
         ElasticLaw.fit(p, phi, z, k, g)
 
 
-def test_fit_rejects_degree_beyond_distinct_coordinations():
+def test_fit_reduces_degree_to_distinct_coordinations():
     p, phi, z, k, g = _synthetic()
     z = np.where(z < np.median(z), 6.0, 7.0)
-    with pytest.raises(ValueError, match="distinct values"):
-        ElasticLaw.fit(p, phi, z, k, g, degree=2)
+    law = ElasticLaw.fit(p, phi, z, k, g, degree=2)
+    assert len(law.bulk_coefficients) == 2 and "degree reduced from 2 to 1" in law.residuals.notes
 
 
-def test_fit_rejects_coordination_falling_with_pressure():
+def test_fit_with_constant_coordination_gives_constant_z():
+    # the pipeline holds Z at its mean when the z_evolution effect is off
     p, phi, z, k, g = _synthetic()
-    with pytest.raises(ValueError, match="does not increase"):
-        ElasticLaw.fit(p, phi, z[::-1].copy(), k, g)
+    law = ElasticLaw.fit(p, phi, np.full_like(z, 6.4), k, g)
+    np.testing.assert_allclose(law.coordination(p), 6.4, rtol=1e-12)   # round-off of the constant fit
+    assert law.coordination_exponent == 0.0 and len(law.shear_coefficients) == 1
+
+
+def test_constant_coordination_derivative_matches_finite_differences():
+    p, phi, z, k, g = _synthetic()
+    law = ElasticLaw.fit(p, phi, np.full_like(z, 6.4), k, g)
+    q = np.logspace(3, 7, 9)
+    h = FD_STEP * q
+    fd = (law(q + h).shear - law(q - h).shear) / (2 * h)
+    np.testing.assert_allclose(law.derivative(q).shear, fd, rtol=FD_RTOL)
+
+
+def test_fit_with_coordination_falling_with_pressure_gives_constant_z():
+    p, phi, z, k, g = _synthetic()
+    law = ElasticLaw.fit(p, phi, z[::-1].copy(), k, g)
+    assert law.coordination_exponent == 0.0 and "does not increase" in law.residuals.notes

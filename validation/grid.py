@@ -76,7 +76,8 @@ import emt
 __all__ = [
     "FLAG_BELOW_RANGE", "FLAG_ABOVE_RANGE", "FLAG_TENSILE", "FLAG_NONFINITE", "FLAG_SATURATION_RANGE",
     "FLAG_SATURATION_INVALID", "FLAG_NAMES", "OUTPUT_FIELDS", "HydrateLawTable", "DensitySpec",
-    "CellModuli", "GridResult", "load_law", "evaluate_cells", "read_grid", "write_grid", "run_grid", "main",
+    "CellModuli", "GridResult", "GridData", "load_law", "evaluate_cells", "count_flags", "read_grid", "write_grid",
+    "create_grid", "run_grid", "main",
 ]
 
 FLAG_BELOW_RANGE = 1
@@ -566,6 +567,27 @@ def write_grid(grid: GridData, out, new_fields: dict) -> Path:
             os.unlink(tmp)
         raise
     return out
+
+
+def create_grid(path, points, cells, cell_fields: dict) -> Path:
+    """Write a new meshio grid (or CSV of the cell fields) atomically: the input side of ``emtcal grid``.
+
+    Parameters
+    ----------
+    path : str or Path
+        Output file; ``.csv`` writes only the cell fields, anything else goes through meshio.
+    points : ndarray, shape (m, 3)
+        Node coordinates [m].
+    cells : list of (str, ndarray)
+        meshio cell blocks, e.g. ``[("hexahedron", conn)]``.
+    cell_fields : dict
+        Field name -> array of shape (n_cells,) over all blocks in order (SI units).
+    """
+    import meshio
+
+    mesh = meshio.Mesh(np.asarray(points, float), cells)
+    grid = GridData("meshio", {}, sum(len(c.data) for c in mesh.cells), mesh, Path(path))
+    return write_grid(grid, path, cell_fields)
 
 
 # -------------------------------------------------------------------------------------------- driver

@@ -52,7 +52,8 @@ from emt import Grain
 __all__ = [
     "HydrateSpec", "PackStage", "hydrate_volume_share", "format_rows", "DissociationResult", "DissociationStudyResult", "hydrate_grain_count",
     "hydrate_pack", "measured_hydrate_saturation", "remove_hydrate", "contact_averaged_grain", "relax_stage",
-    "dissociate_pack", "dissociation_study", "STUDY_SATURATIONS", "ROW_HEADER",
+    "dissociate_pack", "dissociation_study", "STUDY_SATURATIONS", "ROW_HEADER", "HydrateLawTableResult",
+    "hydrate_law_table",
 ]
 
 #: Material index of the sediment grains in hydrate packs.
@@ -498,3 +499,76 @@ def format_rows(result: DissociationStudyResult) -> str:
                      f"{r[7] / 1e6:8.1f} {r[8] / 1e6:8.1f} {r[9] / 1e6:8.1f} {r[10] / 1e6:8.1f} {r[11] / 1e6:8.1f} "
                      f"{r[12]}")
     return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class HydrateLawTableResult:
+    """Calibration of a :class:`validation.grid.HydrateLawTable` from hydrate packs.
+
+    Attributes
+    ----------
+    table : validation.grid.HydrateLawTable
+        One ``emt.ElasticLaw`` per S_h node, each fitted (``emt.ElasticLaw.fit``) on the packs of that S_h.
+    stages : tuple of tuple of PackStage
+        Per S_h node, the relaxed packs at increasing pressure.
+    converged : bool
+        Every relaxation converged.
+    wall_time : float
+        [s].
+    seed : int
+    """
+
+    table: object
+    stages: tuple
+    converged: bool
+    wall_time: float
+    seed: int
+
+
+def hydrate_law_table(saturations=(0.0, 0.2, 0.4), pressures=(2.5e5, 5e5, 1e6, 2e6, 4e6),
+                      spec: HydrateSpec | None = None, degree: int = 0) -> HydrateLawTableResult:
+    """Fit an elastic law at each hydrate saturation and tabulate them for ``emtcal grid``.
+
+    For each S_h a hydrate pack (:func:`hydrate_pack`) is compressed to the lowest pressure, measured,
+    and then compressed on from that state to each next pressure (a loading path); ``emt.ElasticLaw.fit``
+    calibrates K(p, phi, Z), G(p, phi, Z), Z(p), phi(p) on those packs with the sediment grain as the EMT
+    reference (its coefficients absorb the hydrate contacts). The law's ``pressure_range`` is the span of
+    ``pressures``, so grid cells outside it are flagged by validation.grid.
+
+    Parameters
+    ----------
+    saturations : sequence of float
+        Strictly increasing S_h nodes [-], each in [0, 0.6].
+    pressures : sequence of float
+        At least 3 distinct effective pressures [Pa], > 0.
+    spec : HydrateSpec, optional
+        Pack settings (its ``hydrate_saturation`` and ``effective_pressure`` are replaced).
+    degree : int
+        Polynomial degree of c(Z) in ``emt.ElasticLaw.fit`` [-] (0: one constant factor per modulus).
+
+    Returns
+    -------
+    HydrateLawTableResult
+    """
+    from validation.grid import HydrateLawTable
+
+    t0 = time.perf_counter()
+    spec = spec or HydrateSpec()
+    ps = sorted(float(p) for p in pressures)
+    if len(set(ps)) < 3 or ps[0] <= 0:
+        raise ValueError(f"pressures = {tuple(pressures)!r} must hold at least 3 distinct values > 0 [Pa]")
+    laws, all_stages = [], []
+    for s in saturations:
+        sp = dataclasses.replace(spec, hydrate_saturation=float(s), effective_pressure=ps[-1], pore_pressure_rise=0.0)
+        state, stages = hydrate_pack(sp), []
+        for p in ps:
+            st = relax_stage(state, p, f"S_h={s:g}", sp)
+            stages.append(st)
+            state = st.state
+        laws.append(emt.ElasticLaw.fit([st.pressure for st in stages], [st.solid_fraction for st in stages],
+                                       [st.coordination for st in stages], [st.bulk for st in stages],
+                                       [st.shear for st in stages], grain=spec.sediment, degree=degree))
+        all_stages.append(tuple(stages))
+    table = HydrateLawTable(tuple(float(s) for s in saturations), tuple(laws))
+    conv = all(st.converged for stages in all_stages for st in stages)
+    return HydrateLawTableResult(table, tuple(all_stages), conv, time.perf_counter() - t0, spec.seed)

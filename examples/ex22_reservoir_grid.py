@@ -1,0 +1,132 @@
+"""Example 22: elastic moduli for the grid blocks of a hydrate reservoir model (``emtcal grid``).
+
+A coupled flow/geomechanics simulator needs K, G per grid block that follow pore pressure u and hydrate
+saturation S_h (seed 000). This example
+
+1. calibrates a hydrate law table: for each S_h node, quartz + hydrate packs (validation.hydrate) are
+   relaxed along a loading path of effective pressures and an ``emt.ElasticLaw`` is fitted to them;
+2. builds a layered block model (hexahedra, meshio) of a hydrate-bearing layer in which a depressurised
+   zone around a production well has a lowered pore pressure and partly dissociated hydrate:
+   mean total stress p = (1 + 2 K_0)/3 * rho_b g z, hydrostatic u minus a drawdown near the well, S_h
+   reduced where the drawdown is large;
+3. runs ``emtcal grid`` (validation.grid.main) on it and reports K, G, V_P, V_S and the flagged cells
+   (those whose effective stress p' = p - u leaves the calibrated range).
+
+Run: ``python examples/ex22_reservoir_grid.py OUT_DIR [--n 300]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from validation import grid
+from validation.hydrate import HydrateSpec, hydrate_law_table
+
+#: Standard gravity [m/s^2].
+GRAVITY = 9.80665
+
+
+def block_model(shape=(12, 12, 4), spacing=(25.0, 25.0, 5.0), top_depth=300.0, drawdown=3e6,
+                bulk_density=2000.0, earth_pressure_coefficient=0.6, hydrate_saturation=0.3):
+    """Points, hexahedra and cell fields of a layered block model with a well at the grid centre.
+
+    Parameters
+    ----------
+    shape : (int, int, int)
+        Cells in x, y, z [-].
+    spacing : (float, float, float)
+        Cell size [m].
+    top_depth : float
+        Depth of the model top below the sea floor [m].
+    drawdown : float
+        Largest pore-pressure drop at the well [Pa] (Gaussian in distance, 100 m width).
+    bulk_density : float
+        Overburden bulk density [kg/m^3].
+    earth_pressure_coefficient : float
+        K_0 [-].
+    hydrate_saturation : float
+        Far-field S_h [-]; it falls to 0 where the drawdown exceeds half its maximum.
+    """
+    nx, ny, nz = shape
+    xs, ys, zs = (np.arange(k + 1) * h for k, h in zip(shape, spacing))
+    X, Y, Z = np.meshgrid(xs, ys, zs, indexing="ij")
+    points = np.column_stack([X.ravel(), Y.ravel(), -(top_depth + Z.ravel())])
+    idx = np.arange(points.shape[0]).reshape(nx + 1, ny + 1, nz + 1)
+    conn = []
+    for i in range(nx):
+        for j in range(ny):
+            for k in range(nz):
+                conn.append([idx[i, j, k], idx[i + 1, j, k], idx[i + 1, j + 1, k], idx[i, j + 1, k],
+                             idx[i, j, k + 1], idx[i + 1, j, k + 1], idx[i + 1, j + 1, k + 1], idx[i, j + 1, k + 1]])
+    conn = np.array(conn)
+    centre = points[conn].mean(axis=1)
+    depth = -centre[:, 2]
+    r = np.hypot(centre[:, 0] - xs[-1] / 2, centre[:, 1] - ys[-1] / 2)
+    total = (1 + 2 * earth_pressure_coefficient) / 3 * bulk_density * GRAVITY * depth
+    drop = drawdown * np.exp(-(r / 100.0) ** 2)
+    pore = 1000.0 * GRAVITY * depth - drop
+    sat = np.where(drop > 0.5 * drawdown, 0.0, hydrate_saturation * (1 - drop / drawdown))
+    return points, [("hexahedron", conn)], {"total_stress": total, "pore_pressure": pore, "hydrate_saturation": sat}
+
+
+def run(out_dir, n: int = 300, saturations=(0.0, 0.15, 0.3), pressures=(1e6, 2e6, 4e6),
+        force_tol: float = 1e-8, seed: int = 1) -> dict:
+    """Calibrate the table, write the block model, run ``emtcal grid``; returns the CLI's JSON summary.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        Directory for ``law_table.json``, ``blocks.vtu`` and ``blocks_moduli.vtu``.
+    n : int
+        Quartz grains per calibration pack [-].
+    saturations : sequence of float
+        S_h nodes of the table [-].
+    pressures : sequence of float
+        Calibration effective pressures [Pa] (the calibrated range).
+    force_tol : float
+        Relaxation tolerance [-].
+    seed : int
+        Pack seed.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    cal = hydrate_law_table(saturations, pressures, HydrateSpec(n=n, force_tol=force_tol, seed=seed))
+    (out_dir / "law_table.json").write_text(cal.table.to_json())
+    points, cells, fields = block_model(hydrate_saturation=max(saturations))
+    grid.create_grid(out_dir / "blocks.vtu", points, cells, fields)
+    argv = [str(out_dir / "law_table.json"), str(out_dir / "blocks.vtu"), "--hydrate-saturation",
+            "hydrate_saturation", "--out", str(out_dir / "blocks_moduli.vtu")]
+    import contextlib
+    import io
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        rc = grid.main(argv)
+    if rc != 0:
+        raise RuntimeError(f"emtcal grid exited with {rc}")
+    summary = json.loads(buf.getvalue())
+    out = grid.read_grid(out_dir / "blocks_moduli.vtu").cell_fields
+    ok = out["emtcal_flag"] == 0
+    summary.update({
+        "calibration_converged": cal.converged, "calibration_wall_time_s": round(cal.wall_time, 1),
+        "effective_stress_pa": [float(np.min(out["effective_stress"])), float(np.max(out["effective_stress"]))],
+        "shear_modulus_pa": [float(np.min(out["shear_modulus"][ok])), float(np.max(out["shear_modulus"][ok]))],
+        "s_speed_m_s": [float(np.min(out["s_speed"][ok])), float(np.max(out["s_speed"][ok]))],
+    })
+    return summary
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description="elastic moduli for the grid blocks of a hydrate reservoir model")
+    ap.add_argument("out_dir")
+    ap.add_argument("--n", type=int, default=300)
+    args = ap.parse_args(argv)
+    print(json.dumps(run(args.out_dir, n=args.n)))
+
+
+if __name__ == "__main__":
+    main()

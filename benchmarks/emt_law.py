@@ -29,12 +29,14 @@ def _fitted_law() -> emt.ElasticLaw:
 
 
 def _time(fn, repeats):
-    times = []
+    """Wall and CPU (process) seconds of each run; CPU time is less sensitive to other jobs on the machine."""
+    wall, cpu = [], []
     for _ in range(repeats):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - t)
-    return times
+        wall.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
+    return wall, cpu
 
 
 def main(argv=None) -> dict:
@@ -44,15 +46,15 @@ def main(argv=None) -> dict:
     args = ap.parse_args(argv)
     law = _fitted_law()
     p = np.logspace(3, 7, args.points)
-    call = _time(lambda: law(p), args.repeats)
-    deriv = _time(lambda: law.derivative(p), args.repeats)
-    partial = _time(lambda: law(p, solid_fraction=0.63, coordination=7.0), args.repeats)
+    call, call_cpu = _time(lambda: law(p), args.repeats)
+    deriv, deriv_cpu = _time(lambda: law.derivative(p), args.repeats)
+    partial, partial_cpu = _time(lambda: law(p, solid_fraction=0.63, coordination=7.0), args.repeats)
     out = {
         "benchmark": "emt_law",
         "points": args.points,
-        "law_call_s": {"cold": call[0], "best": min(call)},
-        "law_derivative_s": {"cold": deriv[0], "best": min(deriv)},
-        "law_call_given_state_s": {"best": min(partial)},
+        "law_call_s": {"cold": call[0], "best": min(call), "cpu_best": min(call_cpu)},
+        "law_derivative_s": {"cold": deriv[0], "best": min(deriv), "cpu_best": min(deriv_cpu)},
+        "law_call_given_state_s": {"best": min(partial), "cpu_best": min(partial_cpu)},
         "points_per_s_call": args.points / min(call),
         "python": platform.python_version(),
         "numpy": np.__version__,

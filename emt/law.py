@@ -327,17 +327,17 @@ class ElasticLaw:
         z = None if coordination is None else check_coordination(coordination)
         given = [a for a in (phi, z) if a is not None]
         shape = np.broadcast_shapes(p.shape, *(a.shape for a in given))
-        flat = [np.broadcast_to(a, shape).ravel() for a in (p, phi, z) if a is not None]
-        pf = flat[0]
-        phif = flat[1] if phi is not None else None
-        zf = flat[-1] if z is not None else None
+        # scalars stay scalars inside the blocks; arrays are broadcast to the common shape and flattened
+        pf, phif, zf = (None if a is None else (a if (a.ndim == 0 and a is not p) else
+                                                  np.broadcast_to(a, shape).ravel())
+                        for a in (p, phi, z))
         n = pf.size
         bulk = np.empty(n)
         shear = np.empty(n)
         for lo in range(0, n, _CHUNK):
             sl = slice(lo, lo + _CHUNK)
-            bulk[sl], shear[sl] = self._moduli_block(pf[sl], None if phif is None else phif[sl],
-                                                     None if zf is None else zf[sl])
+            bulk[sl], shear[sl] = self._moduli_block(
+                pf[sl], phif if phif is None or phif.ndim == 0 else phif[sl], zf if zf is None or zf.ndim == 0 else zf[sl])
         return Moduli(scalar_or_array(bulk.reshape(shape)), scalar_or_array(shear.reshape(shape)))
 
     def _moduli_block(self, p, phi, z):

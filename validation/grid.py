@@ -8,7 +8,7 @@ at each cell's effective stress and writes the same grid back with per-cell fiel
 ``effective_stress`` [Pa], ``bulk_modulus`` K [Pa], ``shear_modulus`` G [Pa], ``density`` [kg/m^3],
 ``p_speed`` V_P [m/s], ``s_speed`` V_S [m/s] and ``emtcal_flag`` (int bit mask).
 
-Effective stress (Terzaghi 1943, the saturated case of S4 eq. 38 with S_r = 1):
+Effective stress (Terzaghi, ``emt.terzaghi_effective_stress``; the saturated case of S4 eq. 38):
 
 .. math:: p' = p - u
 
@@ -271,8 +271,8 @@ def _evaluate_block(total, pore, sat, solid, dens, *, law, density_spec, has_sat
     if has_dens:
         finite &= np.isfinite(np.asarray(dens, float))
     flag[~finite] |= FLAG_NONFINITE
-    with np.errstate(invalid="ignore"):
-        p_eff = total - pore
+    p_eff = np.full(n, np.nan)
+    p_eff[finite] = emt.terzaghi_effective_stress(total[finite], pore[finite])   # p' = p - u
     out[:, 0] = p_eff
     lo, hi = law.pressure_range
     with np.errstate(invalid="ignore"):
@@ -294,8 +294,9 @@ def _evaluate_block(total, pore, sat, solid, dens, *, law, density_spec, has_sat
         out[ok, 1] = bulk
         out[ok, 2] = shear
         out[ok, 3] = rho
-        out[ok, 4] = np.sqrt((bulk + 4.0 * shear / 3.0) / rho)   # S4 eq. 11
-        out[ok, 5] = np.sqrt(shear / rho)
+        speeds = emt.wave_speeds(emt.Moduli(bulk, shear), rho)   # S4 eq. 11
+        out[ok, 4] = speeds.p
+        out[ok, 5] = speeds.s
     out[:, 6] = flag
     return out
 
@@ -396,7 +397,7 @@ def _check_invalid(flag: np.ndarray, fields: dict) -> None:
 def evaluate_cells(law, total_stress, pore_pressure, hydrate_saturation=None, *, solid_fraction=None,
                    density=None, density_spec: DensitySpec | None = None, chunk: int | None = None,
                    scheduler: str | None = None, flag_invalid: bool = False) -> CellModuli:
-    """Moduli and wave speeds per cell at the effective stress p' = p - u (Terzaghi; S4 eq. 38, S_r = 1).
+    """Moduli and wave speeds per cell at the effective stress p' = p - u (Terzaghi; S4 eq. 38 at S_r = 1).
 
     .. math:: p' = p - u, \\quad (K, G) = \\mathrm{law}(p'[, S_h]), \\quad
               V_P = \\sqrt{(K + 4G/3)/\\rho}, \\; V_S = \\sqrt{G/\\rho}

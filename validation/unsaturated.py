@@ -32,6 +32,9 @@ Why the wetting branch can be stiffer (S4 Sec. 7): at equal suction S_r,wet < S_
 p*_wet - p*_dry = (Theta_dry - Theta_wet)(p*_m - s): the wetting branch carries the larger intergranular
 stress wherever s < p*_m, while Bishop's p'' is always larger on the drying branch.
 
+Equations 38-40 are evaluated by ``emt`` (``emt.bishop_effective_stress``, ``emt.intergranular_stress``,
+``emt.cubic_lattice_shear_modulus``); this module adds the retention curve, the column and the studies.
+
 Parameters in :class:`UnsaturatedSpec` defaults are illustrative for a uniform fine quartz sand; the
 retention and meniscus values of S4's reference [42] are not reproduced here (they are not in S4).
 """
@@ -170,12 +173,12 @@ class RetentionCurve:
 
 
 def intergranular_stress(net_stress, suction, saturation, residual_saturation, meniscus_stress):
-    """Mean intergranular stress of an unsaturated packing, S4 eq. 39 (Boso et al.).
+    """Mean intergranular stress of an unsaturated packing, S4 eq. 39 (Boso et al.) — ``emt.intergranular_stress``.
 
     .. math:: p^* = p + s\\,\\Theta + p^*_m (1 - \\Theta), \\quad \\Theta = \\frac{S_r - S_{rm}}{1 - S_{rm}}
 
-    (the bulk-water term sigma^{*b} = s, S4 Sec. 7.1). At S_r = 1 this is p + s: with p the net stress
-    p = sigma - u_a that is Terzaghi's sigma - u_w.
+    The formula lives in emt (one source); this name is kept for the column code. At S_r = 1 it is
+    p + s: with p the net stress sigma - u_a that is Terzaghi's sigma - u_w.
 
     Parameters
     ----------
@@ -190,11 +193,6 @@ def intergranular_stress(net_stress, suction, saturation, residual_saturation, m
     meniscus_stress : float
         p*_m, intergranular stress of the meniscus-only region, independent of suction [Pa], >= 0.
 
-    Returns
-    -------
-    float or ndarray
-        p* [Pa].
-
     Examples
     --------
     >>> print(f"{intergranular_stress(10e3, 5e3, 1.0, 0.1, 8e3):.6e}")   # saturated: p + s
@@ -202,21 +200,11 @@ def intergranular_stress(net_stress, suction, saturation, residual_saturation, m
     >>> print(f"{intergranular_stress(10e3, 5e3, 0.1, 0.1, 8e3):.6e}")   # menisci only: p + p*_m
     1.800000e+04
     """
-    s_rm = _unit_interval("residual_saturation", residual_saturation)
-    pm = float(meniscus_stress)
-    if not (np.isfinite(pm) and pm >= 0):
-        raise ValueError(f"meniscus_stress = {meniscus_stress!r} is outside the allowed range [0, inf) [Pa]")
-    sr = np.asarray(saturation, float)
-    if np.any(~np.isfinite(sr)) or np.any(sr < s_rm) or np.any(sr > 1):
-        raise ValueError(f"saturation must lie in [S_rm, 1] = [{s_rm}, 1]; got range "
-                         f"[{np.min(sr)!r}, {np.max(sr)!r}]")
-    theta = (sr - s_rm) / (1.0 - s_rm)
-    out = np.asarray(net_stress, float) + np.asarray(suction, float) * theta + pm * (1.0 - theta)
-    return out[()] if out.ndim == 0 else out
+    return emt.intergranular_stress(net_stress, suction, saturation, residual_saturation, meniscus_stress)
 
 
 def bishop_stress(net_stress, suction, saturation):
-    """Bishop's mean effective stress with chi = S_r, S4 eq. 38.
+    """Bishop's mean effective stress with chi = S_r, S4 eq. 38 — ``emt.bishop_effective_stress`` with u_a = 0.
 
     .. math:: p'' = p + S_r\\, s
 
@@ -234,8 +222,7 @@ def bishop_stress(net_stress, suction, saturation):
     >>> print(f"{bishop_stress(10e3, 5e3, 0.5):.6e}")
     1.250000e+04
     """
-    out = np.asarray(net_stress, float) + np.asarray(saturation, float) * np.asarray(suction, float)
-    return out[()] if out.ndim == 0 else out
+    return emt.bishop_effective_stress(net_stress, 0.0, suction, saturation)
 
 
 def hertz_normal_coefficient(grain: emt.Grain, diameter: float) -> float:
@@ -267,6 +254,8 @@ def lattice_shear_modulus(intergranular_stress, diameter, normal_coefficient, vo
 
     .. math:: G = \\frac{2}{7}\\,\\frac{d^2}{V}\\,\\frac{3}{2}\\,k_{n0}^{2/3}\\left(\\frac{p^* V}{2 d}\\right)^{1/3}
 
+    Evaluated by ``emt.cubic_lattice_shear_modulus`` (one source); this wrapper supplies V = d^3.
+
     Parameters
     ----------
     intergranular_stress : float or ndarray
@@ -291,13 +280,8 @@ def lattice_shear_modulus(intergranular_stress, diameter, normal_coefficient, vo
     2.000000e+00
     """
     d = _positive("diameter", diameter)
-    k = _positive("normal_coefficient", normal_coefficient)
     v = d**3 if volume is None else _positive("volume", volume)
-    p = np.asarray(intergranular_stress, float)
-    if np.any(~np.isfinite(p)) or np.any(p < 0):
-        raise ValueError(f"intergranular_stress must be >= 0 [Pa]; got min {np.min(p)!r}")
-    out = 2.0 / 7.0 * d**2 / v * 1.5 * k ** (2.0 / 3.0) * np.cbrt(p * v / (2.0 * d))
-    return out[()] if out.ndim == 0 else out
+    return emt.cubic_lattice_shear_modulus(intergranular_stress, d, v, normal_coefficient)
 
 
 # ---------------------------------------------------------------------------------------------- specs
@@ -489,7 +473,7 @@ def unsaturated_profile(spec: UnsaturatedSpec | None = None, law=None) -> Unsatu
         out["bishop"][name] = bishop_stress(p_net, suction, sr)
         out["shear"][name] = g
         out["density"][name] = rho
-        out["vs"][name] = np.sqrt(g / rho)     # S4 eq. 11
+        out["vs"][name] = emt.wave_speeds(emt.Moduli(np.zeros_like(g), g), rho).s     # S4 eq. 11
     return UnsaturatedProfileResult(
         depth=z, suction=suction, pore_water_pressure=u_w, saturation=out["saturation"], net_stress=out["net_stress"],
         intergranular_stress=out["p_star"], bishop_stress=out["bishop"], shear_modulus=out["shear"],

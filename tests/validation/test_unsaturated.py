@@ -44,7 +44,7 @@ def test_intergranular_stress_meniscus_limit_is_p_plus_pm():
 
 
 def test_intergranular_stress_rejects_saturation_below_residual():
-    with pytest.raises(ValueError, match=r"saturation must lie in \[S_rm, 1\]"):
+    with pytest.raises(ValueError, match=r"saturation = 0.05 is outside the allowed range \[0.1, 1.0\]"):
         u.intergranular_stress(1e4, 3e3, 0.05, 0.1, 5e3)
 
 

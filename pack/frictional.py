@@ -60,6 +60,8 @@ __all__ = [
     "TangentialSprings",
     "FrictionalForces",
     "FrictionalCompressResult",
+    "FrictionalProgress",
+    "FrictionalHistory",
     "compress_frictional",
     "frictional_forces",
     "tangential_spring_step",
@@ -69,6 +71,8 @@ __all__ = [
 ]
 
 SPRINGS_KEY = "tangential_springs"
+#: FIRE steps between progress calls / history rows (also the longest numba chunk without a check-in).
+PROGRESS_EVERY = 2000
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -162,6 +166,31 @@ class FrictionalForces:
 
 
 @dataclass(frozen=True)
+class FrictionalProgress:
+    """Progress record passed to the ``progress`` callback (same fields as ``pack.relax.CompressProgress``)."""
+
+    iteration: int
+    stage: str
+    residual: float
+    pressure: float
+    pressure_residual: float
+    solid_fraction: float
+    wall_time: float
+
+
+@dataclass(frozen=True)
+class FrictionalHistory:
+    """Convergence history, one row per chunk of at most ``PROGRESS_EVERY`` steps (fields as
+    ``pack.relax.CompressHistory``)."""
+
+    iteration: np.ndarray
+    stage: tuple[str, ...]
+    residual: np.ndarray
+    pressure_residual: np.ndarray
+    wall_time: np.ndarray
+
+
+@dataclass(frozen=True)
 class FrictionalCompressResult:
     """Outcome of :func:`compress_frictional`.
 
@@ -202,6 +231,16 @@ class FrictionalCompressResult:
         "frictional".
     message : str
         "converged", or why the run stopped early ("max_iterations reached", "diverged").
+    newton_iterations : int
+        Always 0 (no Newton stage; field shared with ``pack.relax.CompressResult``).
+    history : FrictionalHistory
+        Residuals along the run.
+    target_stress : ndarray, shape (3, 3)
+        pressure * I [Pa].
+    method : str
+        "fire".
+    seed : int or None
+        As passed (the protocol draws no random numbers).
     """
 
     state: PackState
@@ -222,6 +261,11 @@ class FrictionalCompressResult:
     target_pressure: float
     protocol: str = "frictional"
     message: str = ""
+    newton_iterations: int = 0
+    history: FrictionalHistory | None = field(default=None, repr=False)
+    target_stress: np.ndarray | None = field(default=None, repr=False)
+    method: str = "fire"
+    seed: int | None = None
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -554,11 +598,11 @@ def _fire_chunk(max_steps, s, s_build, cell0, eps_arr, radii, mass, inertia, cel
     alpha = fire[1]
     dt_max = fire[2]
     alpha_start = fire[3]
+    f_inc = fire[4]
+    f_dec = fire[5]
+    f_alpha = fire[6]
     npos = fire_int[0]
-    n_min = 5
-    f_inc = 1.1
-    f_dec = 0.5
-    f_alpha = 0.99
+    n_min = fire_int[1]
     pressure, fsum, nc, nslide, kmax = _contact_forces(s, s_prev, cell, cell_prev, radii, pi, pj, estar,
                                                        gstar, rstar, springs, dtheta, mu, force, torque,
                                                        ncontact, fn_p, sl_p)
@@ -730,6 +774,17 @@ def mechanical_coordination(n: int, i: np.ndarray, j: np.ndarray) -> float:
     return float((2 * len(i) - n1) / denominator) if denominator > 0 else 0.0
 
 
+@dataclass(frozen=True)
+class _FireParameters:
+    """FIRE constants (Bitzek et al. 2006, jax-md names); same meaning as ``pack.relax.FireSpec``."""
+
+    n_min: int = 5
+    f_inc: float = 1.1
+    f_dec: float = 0.5
+    alpha_start: float = 0.1
+    f_alpha: float = 0.99
+
+
 def _resolve_grains(state: PackState, grains) -> PackState:
     if grains is None:
         return state
@@ -794,6 +849,13 @@ def compress_frictional(
     dt_factor: float = 0.5,
     cell_mass_factor: float = 10.0,
     barostat: bool = True,
+    tangential: bool = True,
+    method: str = "fire",
+    progress=None,
+    target_stress: np.ndarray | None = None,
+    cell_dof: str = "isotropic",
+    fire=None,
+    seed: int | None = None,
 ) -> FrictionalCompressResult:
     """Compress a pack quasi-statically to an isotropic pressure with Mindlin springs and Coulomb friction.
 
@@ -837,6 +899,24 @@ def compress_frictional(
     barostat : bool
         False keeps the cell fixed (relaxation at constant volume; ``pressure`` then only scales the
         time step and is not a convergence criterion).
+    tangential : bool
+        Accepted for :func:`pack.compress` compatibility: this protocol always carries Mindlin springs
+        (``friction=0`` switches their force off).
+    method : {"fire", "auto"}
+        Only FIRE: Newton steps need an energy Hessian, which history-dependent forces do not have.
+    progress : callable, optional
+        Called with a :class:`FrictionalProgress` every ``PROGRESS_EVERY`` steps and at each rebuild.
+    target_stress : ndarray, shape (3, 3), optional
+        Must be ``pressure * I`` if given (the barostat is isotropic).
+    cell_dof : {"isotropic", "full"}
+        The barostat drives the volume only (the cell shape is kept); "full" is accepted from
+        :func:`pack.compress` and treated as "isotropic" — the deviatoric stress is then not controlled
+        but is only the finite-size noise of an isotropic random pack.
+    fire : FireSpec-like, optional
+        Object with ``n_min, f_inc, f_dec, alpha_start, f_alpha`` (e.g. ``pack.relax.FireSpec``);
+        its reduced-unit time steps are not used here (the step is set by ``dt_factor``).
+    seed : int, optional
+        Recorded in the result; the protocol itself is deterministic (no random numbers).
 
     Returns
     -------
@@ -858,6 +938,16 @@ def compress_frictional(
     _check_positive("cell_mass_factor", cell_mass_factor)
     if int(max_iterations) < 1:
         raise ValueError(f"max_iterations = {max_iterations!r} is outside the allowed range [1, inf)")
+    if method not in ("fire", "auto"):
+        raise ValueError(f"method = {method!r} is not one of 'fire', 'auto' (the frictional protocol has no "
+                         f"energy Hessian for Newton steps)")
+    if cell_dof not in ("isotropic", "full"):
+        raise ValueError(f"cell_dof = {cell_dof!r} is not one of 'isotropic', 'full'")
+    if target_stress is not None and not np.allclose(np.asarray(target_stress, dtype=float),
+                                                     pressure * np.eye(3), rtol=1e-12, atol=0.0):
+        raise ValueError(f"target_stress = {target_stress!r} must be pressure * I: the frictional barostat is "
+                         f"isotropic")
+    fire_spec = _FireParameters() if fire is None else fire
     state = _resolve_grains(state, grains)
     n = state.n
     radii = np.ascontiguousarray(state.radii, dtype=float)
@@ -875,8 +965,9 @@ def compress_frictional(
     k_ref, m_min = _reference_stiffness(state, pressure)
     tau = np.sqrt(m_min / k_ref)
     dt_max = dt_factor * tau
-    fire = np.array([0.1 * dt_max, 0.1, dt_max, 0.1])
-    fire_int = np.zeros(1, dtype=np.int64)
+    fire_arr = np.array([0.1 * dt_max, fire_spec.alpha_start, dt_max, fire_spec.alpha_start, fire_spec.f_inc,
+                         fire_spec.f_dec, fire_spec.f_alpha])
+    fire_int = np.array([0, fire_spec.n_min], dtype=np.int64)
 
     theta = np.zeros((n, 3)) if state.rotations is None else np.array(state.rotations, dtype=float)
     vel = np.zeros((n, 3))
@@ -887,32 +978,44 @@ def compress_frictional(
     diag = np.zeros(6)
     iterations = 0
     rebuilds = 0
-    status = 2
+    status = -1
     pi = pj = springs = None
+    s_build = s.copy()
+    eps_build = 0.0
+    rows = []
     while True:
         cell = cell0 * np.exp(eps[0])
         widths = abs(np.linalg.det(cell)) / np.linalg.norm(np.cross(cell[[1, 2, 0]], cell[[2, 0, 1]]), axis=1)
         if 2.0 * (2.0 * radii.max() + skin) >= widths.min():
             raise ValueError(f"cell width {widths.min()!r} m is too small for the minimum-image convention; "
                              f"allowed: > 2 (2 r_max + skin) = {2.0 * (2.0 * radii.max() + skin)!r} m")
-        s -= np.floor(s)
-        if pi is not None:
-            old_springs = _springs_from_pairs(pi, pj, springs, np.linalg.norm(springs, axis=1) + 1.0, friction)
-        pi, pj = _build_pairs(s, cell, radii, skin)
-        springs = _transfer_springs(n, old_springs, pi, pj)
-        e_star, g_star, r_star = pair_constants(state, pi, pj)
-        rebuilds += 1
-        s_build = s.copy()
-        status, steps = _fire_chunk(int(max_iterations) - iterations, s, s_build, cell0, eps, radii, mass,
+        if status != 2:  # first pass or a rebuild was requested
+            s -= np.floor(s)
+            if pi is not None:
+                old_springs = TangentialSprings(i=pi, j=pj, displacement=springs, friction=float(friction))
+            pi, pj = _build_pairs(s, cell, radii, skin)
+            springs = _transfer_springs(n, old_springs, pi, pj)
+            e_star, g_star, r_star = pair_constants(state, pi, pj)
+            rebuilds += 1
+            s_build = s.copy()
+            eps_build = float(eps[0])
+        budget = min(int(max_iterations) - iterations, PROGRESS_EVERY)
+        status, steps = _fire_chunk(budget, s, s_build, cell0, eps, radii, mass,
                                     inertia, cell_mass, pi, pj, np.ascontiguousarray(e_star),
                                     np.ascontiguousarray(g_star), np.ascontiguousarray(r_star), springs, vel,
                                     omega, edot, theta, float(friction), float(pressure), bool(barostat),
                                     bool(rotations), float(force_tol), float(pressure_tol), float(skin),
-                                    float(eps[0]), fire, fire_int, float(dt_factor), diag)
+                                    float(eps_build), fire_arr, fire_int, float(dt_factor), diag)
         iterations += steps
-        if status != 1:
+        rows.append((iterations, float(max(diag[0], diag[1])), float(diag[2]), time.perf_counter() - t0))
+        if progress is not None:
+            progress(FrictionalProgress(iteration=iterations, stage="fire", residual=rows[-1][1],
+                                        pressure=float(diag[3]), pressure_residual=float(diag[2]),
+                                        solid_fraction=float(state.solid_fraction * np.exp(-3.0 * eps[0])),
+                                        wall_time=rows[-1][3]))
+        if status in (0, 3) or (status == 2 and iterations >= int(max_iterations)):
             break
-        # a rebuild was requested; springs of the current list are carried over by pair key
+        # status 1: rebuild (springs carried over by pair key); status 2: next chunk, same list
 
     cell = cell0 * np.exp(eps[0])
     s -= np.floor(s)
@@ -947,6 +1050,12 @@ def compress_frictional(
         friction=float(friction),
         target_pressure=float(pressure),
         message=message,
+        history=FrictionalHistory(iteration=np.array([r[0] for r in rows], dtype=int), stage=("fire",) * len(rows),
+                                  residual=np.array([r[1] for r in rows]),
+                                  pressure_residual=np.array([r[2] for r in rows]),
+                                  wall_time=np.array([r[3] for r in rows])),
+        target_stress=float(pressure) * np.eye(3),
+        seed=seed,
     )
 
 

@@ -279,3 +279,26 @@ def test_local_cluster_equals_threads():
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
         res = grid.evaluate_cells(_law(), total, pore, chunk=16, scheduler=cluster.scheduler_address)
     np.testing.assert_array_equal(res.bulk_modulus, grid.evaluate_cells(_law(), total, pore).bulk_modulus)
+
+
+def test_hdf5_stream_on_local_cluster_equals_threads(tmp_path):
+    import h5py
+    from distributed import LocalCluster
+
+    total, pore = _cells(45)
+    with h5py.File(tmp_path / "g.h5", "w") as fh:
+        fh["total_stress"], fh["pore_pressure"] = total, pore
+    law = _write_law(tmp_path, _law())
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        res = grid.run_grid(law, tmp_path / "g.h5", tmp_path / "c.h5", chunk=10, scheduler=cluster.scheduler_address)
+    with h5py.File(res.out, "r") as fh:
+        np.testing.assert_array_equal(fh["shear_modulus"][:], grid.evaluate_cells(_law(), total, pore).shear_modulus)
+
+
+def test_emtcal_cli_dispatches_grid(tmp_path, capsys):
+    from validation import cli
+
+    total, pore = _cells(5)
+    _write_csv(tmp_path / "g.csv", total, pore)
+    rc = cli.main(["grid", str(_write_law(tmp_path, _law())), str(tmp_path / "g.csv"), "--out", str(tmp_path / "o.csv")])
+    assert rc == 0 and json.loads(capsys.readouterr().out)["cells"] == 5

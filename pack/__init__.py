@@ -1,4 +1,19 @@
-"""pack package."""
+"""pack — grain scale: periodic (sheared) cells, generation, neighbour lists, Hertz forces/energy/Hessian,
+relaxation to a target pressure, contact network statistics.
+
+Public entry points (DESIGN.md): :func:`random_pack`, :func:`lattice`, :func:`compress`,
+:func:`contact_network`. SI units at every boundary.
+"""
+
+from pack.state import Contacts, PackState, contact_stiffness, find_contacts, pair_constants
+from pack.generate import lattice, random_pack
+from pack.relax import CompressResult, FireSpec, compress
+from pack.network import ContactNetwork, contact_network
+
+__all__ = [
+    "PackState", "Contacts", "find_contacts", "pair_constants", "contact_stiffness",
+    "random_pack", "lattice", "compress", "CompressResult", "FireSpec", "contact_network", "ContactNetwork",
+]
 from pack.frictional import (  # noqa: E402  (engineer B2: frictional protocol)
     FrictionalCompressResult,
     TangentialSprings,

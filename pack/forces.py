@@ -1,0 +1,380 @@
+"""Hertz normal contact forces, energy, stress and the sparse enthalpy Hessian (numba kernels).
+
+The contact law is ``emt.contact`` (compiled with ``numba.njit``, not retyped): for a pair with overlap
+delta = r_i + r_j - |d| > 0, d = x_j - x_i,
+
+.. math::
+
+    U_c = \\tfrac{8}{15} E^* \\sqrt{R^*} \\delta^{5/2}, \\quad f_c = -\\partial U_c/\\partial |d|
+        = \\tfrac43 E^* \\sqrt{R^*} \\delta^{3/2}, \\quad k_c = \\partial f_c / \\partial \\delta = 2E^*\\sqrt{R^*\\delta}
+
+(DESIGN.md physics conventions; Johnson 1985 eqs. 4.22-4.23). The contact stress is S4 eq. 22 summed
+over contacts, compression positive:
+
+.. math:: \\sigma_{ab} = \\frac{1}{V} \\sum_c f_c\\, n_a^c\\, l_b^c, \\qquad n = d/|d|,\\ l = d.
+
+Cell degrees of freedom. Positions are x = F X and cell vectors a = F A with F = I + sum_m e_m B_m,
+B_m symmetric, orthonormal under A:B = sum A_ab B_ab (:func:`cell_basis`). For a target stress
+sigma_t (compression positive) the generalised cell force is
+
+.. math:: -\\partial H / \\partial e_m = V (\\sigma - \\sigma_t) : B_m
+
+which is the enthalpy gradient of H = U + pV for sigma_t = p I (the ASE unit-cell-filter virial,
+Tadmor & Miller, Modeling Materials 2011, Sec. 6.4 / ASE ``UnitCellFilter``). The Hessian at F = I is
+
+.. math::
+
+    K_c = k_c\\, n n^T - \\frac{f_c}{|d|}(I - n n^T) \\quad (\\partial^2 U_c/\\partial d\\,\\partial d)
+
+    \\partial^2 U/\\partial X_j \\partial e_m = \\pm (B_m g_c + K_c B_m d), \\quad g_c = -f_c n
+
+    \\partial^2 U/\\partial e_m \\partial e_n = \\sum_c (B_m d)^T K_c (B_n d), \\qquad
+    \\partial^2 (pV)/\\partial e_m \\partial e_n = pV [\\mathrm{tr} B_m \\mathrm{tr} B_n - \\mathrm{tr}(B_m B_n)]
+
+(the last generalised to sigma_t as V[tr(B_n) sigma_t:B_m - (B_m B_n):sigma_t], symmetrised).
+"""
+
+from __future__ import annotations
+
+import types
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+import scipy.sparse as sp
+
+from emt import contact
+from pack.neighbours import NeighbourList
+
+__all__ = [
+    "ForceEval",
+    "evaluate",
+    "cell_basis",
+    "cell_gradient",
+    "enthalpy_hessian",
+    "contact_arrays",
+]
+
+
+
+def _jit_contact_law(fn, **deps):
+    """Compile an ``emt.contact`` function with numba, binding the emt helpers it calls to jitted copies.
+
+    The function's own code object is reused (one definition of the contact law); only its global
+    names that refer to other emt.contact functions are replaced by their compiled versions.
+    """
+    glb = dict(contact.__dict__)
+    glb.update(deps)
+    return numba.njit(cache=False)(types.FunctionType(fn.__code__, glb, fn.__name__, fn.__defaults__))
+
+
+_contact_radius = _jit_contact_law(contact.contact_radius)
+_hertz_force = _jit_contact_law(contact.hertz_force)
+_hertz_energy = _jit_contact_law(contact.hertz_energy)
+_hertz_stiffness = _jit_contact_law(contact.hertz_stiffness, contact_radius=_contact_radius)
+
+
+@dataclass(frozen=True)
+class ForceEval:
+    """Forces and contact sums at one configuration.
+
+    Attributes
+    ----------
+    forces : ndarray, shape (N, 3)
+        Net contact force on each grain [N] (= -dU/dx).
+    energy : float
+        Hertz elastic energy U [J].
+    virial : ndarray, shape (3, 3)
+        sum_c f_c n^c (x) l^c [N m]; the contact stress is virial / V (S4 eq. 22, compression positive).
+    contacts_per_grain : ndarray of int, shape (N,)
+        Number of contacts (overlap > 0) of each grain.
+    stiffness_sum : ndarray, shape (N,)
+        sum of k_n over each grain's contacts [N/m].
+    n_contacts : int
+        Number of contacts.
+    force_sum : float
+        sum_c f_c [N].
+    cell_stiffness : float
+        sum_c k_c |d_c|^2 [N m] (bounds the strain-strain Hessian).
+    """
+
+    forces: np.ndarray
+    energy: float
+    virial: np.ndarray
+    contacts_per_grain: np.ndarray
+    stiffness_sum: np.ndarray
+    n_contacts: int
+    force_sum: float
+    cell_stiffness: float
+
+    @property
+    def mean_force(self) -> float:
+        """Mean normal force over contacts [N] (0 if there are none)."""
+        return self.force_sum / self.n_contacts if self.n_contacts else 0.0
+
+
+@numba.njit(cache=True, inline="always")
+def _sep(s, cell, shift, a, b, c):
+    d0 = s[b, 0] - s[a, 0] + shift[c, 0]
+    d1 = s[b, 1] - s[a, 1] + shift[c, 1]
+    d2 = s[b, 2] - s[a, 2] + shift[c, 2]
+    x = d0 * cell[0, 0] + d1 * cell[1, 0] + d2 * cell[2, 0]
+    y = d0 * cell[0, 1] + d1 * cell[1, 1] + d2 * cell[2, 1]
+    z = d0 * cell[0, 2] + d1 * cell[1, 2] + d2 * cell[2, 2]
+    return x, y, z
+
+
+@numba.njit(cache=True)
+def _evaluate(s, cell, pi, pj, shift, e_star, r_star, radii, forces, virial, count, ksum):
+    energy = 0.0
+    fsum = 0.0
+    kr2 = 0.0
+    ncon = 0
+    for c in range(pi.shape[0]):
+        a = pi[c]
+        b = pj[c]
+        x, y, z = _sep(s, cell, shift, a, b, c)
+        r2 = x * x + y * y + z * z
+        rsum = radii[a] + radii[b]
+        if r2 >= rsum * rsum:
+            continue
+        r = np.sqrt(r2)
+        delta = rsum - r
+        if r > 1e-12 * rsum:
+            nx, ny, nz = x / r, y / r, z / r
+        else:  # coincident centres: any direction is a valid normal; choose x
+            nx, ny, nz = 1.0, 0.0, 0.0
+        f = _hertz_force(delta, e_star[c], r_star[c])
+        k = _hertz_stiffness(delta, e_star[c], r_star[c])
+        energy += _hertz_energy(delta, e_star[c], r_star[c])
+        forces[a, 0] -= f * nx
+        forces[a, 1] -= f * ny
+        forces[a, 2] -= f * nz
+        forces[b, 0] += f * nx
+        forces[b, 1] += f * ny
+        forces[b, 2] += f * nz
+        virial[0, 0] += f * nx * x
+        virial[0, 1] += f * nx * y
+        virial[0, 2] += f * nx * z
+        virial[1, 0] += f * ny * x
+        virial[1, 1] += f * ny * y
+        virial[1, 2] += f * ny * z
+        virial[2, 0] += f * nz * x
+        virial[2, 1] += f * nz * y
+        virial[2, 2] += f * nz * z
+        count[a] += 1
+        count[b] += 1
+        ksum[a] += k
+        ksum[b] += k
+        fsum += f
+        kr2 += k * r2
+        ncon += 1
+    return energy, fsum, kr2, ncon
+
+
+def evaluate(s: np.ndarray, cell: np.ndarray, nl: NeighbourList, radii: np.ndarray) -> ForceEval:
+    """Forces, energy and contact sums for fractional coordinates ``s`` (consistent with ``nl``) and ``cell`` [m]."""
+    n = s.shape[0]
+    forces = np.zeros((n, 3))
+    virial = np.zeros((3, 3))
+    count = np.zeros(n, np.int64)
+    ksum = np.zeros(n)
+    energy, fsum, kr2, ncon = _evaluate(
+        s, np.ascontiguousarray(cell), nl.i, nl.j, nl.shift, nl.e_star, nl.r_star, radii, forces, virial, count, ksum
+    )
+    return ForceEval(forces, float(energy), virial, count, ksum, int(ncon), float(fsum), float(kr2))
+
+
+@numba.njit(cache=True)
+def _contacts(s, cell, pi, pj, shift, e_star, r_star, radii, keep, branch, overlap, force):
+    for c in range(pi.shape[0]):
+        a = pi[c]
+        b = pj[c]
+        x, y, z = _sep(s, cell, shift, a, b, c)
+        branch[c, 0] = x
+        branch[c, 1] = y
+        branch[c, 2] = z
+        r = np.sqrt(x * x + y * y + z * z)
+        delta = radii[a] + radii[b] - r
+        overlap[c] = delta
+        keep[c] = delta > 0
+        force[c] = _hertz_force(delta, e_star[c], r_star[c])
+
+
+def contact_arrays(s: np.ndarray, cell: np.ndarray, nl: NeighbourList, radii: np.ndarray):
+    """Contacts (overlap > 0) as arrays: i, j, branch (M, 3) [m], overlap (M,) [m], force (M,) [N], list index."""
+    m = nl.count
+    keep = np.zeros(m, np.bool_)
+    branch = np.empty((m, 3))
+    overlap = np.empty(m)
+    force = np.empty(m)
+    _contacts(s, np.ascontiguousarray(cell), nl.i, nl.j, nl.shift, nl.e_star, nl.r_star, radii, keep, branch, overlap, force)
+    idx = np.nonzero(keep)[0]
+    return nl.i[idx], nl.j[idx], branch[idx], overlap[idx], force[idx], idx
+
+
+def cell_basis(kind: str) -> np.ndarray:
+    """Orthonormal symmetric strain basis B_m, shape (n_cell, 3, 3).
+
+    ``"isotropic"``: 1 dof (I/sqrt 3); ``"axes"``: 3 dof (e_k e_k); ``"full"``: 6 dof (axes plus
+    (e_a e_b + e_b e_a)/sqrt 2); ``"fixed"``: none.
+
+    >>> b = cell_basis("full"); b.shape, float(np.einsum("mab,nab->mn", b, b).trace())
+    ((6, 3, 3), 6.0)
+    """
+    if kind == "fixed":
+        return np.zeros((0, 3, 3))
+    if kind == "isotropic":
+        return np.eye(3)[None] / np.sqrt(3.0)
+    out = []
+    for k in range(3):
+        b = np.zeros((3, 3))
+        b[k, k] = 1.0
+        out.append(b)
+    if kind == "axes":
+        return np.array(out)
+    if kind == "full":
+        for a, b_ in ((1, 2), (0, 2), (0, 1)):
+            b = np.zeros((3, 3))
+            b[a, b_] = b[b_, a] = 1.0 / np.sqrt(2.0)
+            out.append(b)
+        return np.array(out)
+    raise ValueError(f"cell_dof = {kind!r} is not one of 'fixed', 'isotropic', 'axes', 'full'")
+
+
+def cell_gradient(virial: np.ndarray, volume: float, target_stress: np.ndarray, basis: np.ndarray,
+                  deformation: np.ndarray | None = None) -> np.ndarray:
+    """dH/de_m [J] for the cell strain dof: (J V0 sigma_t - virial) F^{-T} : B_m (= V (sigma_t - sigma) : B_m at F = I).
+
+    ``virial`` and ``volume`` are those of the current (deformed) configuration; ``deformation`` F
+    (default I) is the deformation from the reference at which the strain e is measured.
+    """
+    g = volume * np.asarray(target_stress) - virial
+    if deformation is not None:
+        g = g @ np.linalg.inv(deformation).T
+    return np.einsum("ab,mab->m", g, basis)
+
+
+@numba.njit(cache=True)
+def _hessian(s, cell, pi, pj, shift, e_star, r_star, radii, dof, basis, rows, cols, vals, pc, cc):
+    """Fill COO triplets of the position block, pc (n_dof, n_cell) coupling and cc (n_cell, n_cell)."""
+    ncell = basis.shape[0]
+    nnz = 0
+    K = np.empty((3, 3))
+    d = np.empty(3)
+    n = np.empty(3)
+    bd = np.empty((ncell, 3))
+    for c in range(pi.shape[0]):
+        a = pi[c]
+        b = pj[c]
+        x, y, z = _sep(s, cell, shift, a, b, c)
+        r2 = x * x + y * y + z * z
+        rsum = radii[a] + radii[b]
+        if r2 >= rsum * rsum:
+            continue
+        r = np.sqrt(r2)
+        delta = rsum - r
+        d[0], d[1], d[2] = x, y, z
+        if r > 1e-12 * rsum:
+            n[0], n[1], n[2] = x / r, y / r, z / r
+        else:
+            n[0], n[1], n[2] = 1.0, 0.0, 0.0
+        f = _hertz_force(delta, e_star[c], r_star[c])
+        k = _hertz_stiffness(delta, e_star[c], r_star[c])
+        t = f / r if r > 1e-12 * rsum else 0.0
+        for p in range(3):
+            for q in range(3):
+                K[p, q] = (k + t) * n[p] * n[q] - (t if p == q else 0.0)
+        da = dof[a]
+        db = dof[b]
+        for p in range(3):
+            for q in range(3):
+                v = K[p, q]
+                if da >= 0:
+                    rows[nnz] = da + p; cols[nnz] = da + q; vals[nnz] = v; nnz += 1
+                if db >= 0:
+                    rows[nnz] = db + p; cols[nnz] = db + q; vals[nnz] = v; nnz += 1
+                if da >= 0 and db >= 0:
+                    rows[nnz] = da + p; cols[nnz] = db + q; vals[nnz] = -v; nnz += 1
+                    rows[nnz] = db + p; cols[nnz] = da + q; vals[nnz] = -v; nnz += 1
+        if ncell == 0:
+            continue
+        for m in range(ncell):
+            for p in range(3):
+                acc = 0.0
+                for q in range(3):
+                    acc += basis[m, p, q] * d[q]
+                bd[m, p] = acc
+        for m in range(ncell):
+            for p in range(3):
+                # B_m g + K B_m d with g = -f n
+                acc = 0.0
+                for q in range(3):
+                    acc += -basis[m, p, q] * f * n[q] + K[p, q] * bd[m, q]
+                if db >= 0:
+                    pc[db + p, m] += acc
+                if da >= 0:
+                    pc[da + p, m] -= acc
+            for m2 in range(ncell):
+                acc = 0.0
+                for p in range(3):
+                    for q in range(3):
+                        acc += bd[m, p] * K[p, q] * bd[m2, q]
+                cc[m, m2] += acc
+    return nnz
+
+
+def enthalpy_hessian(
+    s: np.ndarray,
+    cell: np.ndarray,
+    nl: NeighbourList,
+    radii: np.ndarray,
+    free: np.ndarray,
+    basis: np.ndarray,
+    target_stress: np.ndarray,
+) -> tuple[sp.csr_matrix, np.ndarray]:
+    """Sparse Hessian of the enthalpy in (free grain positions, cell strains) at F = I.
+
+    Parameters
+    ----------
+    free : ndarray of bool, shape (N,)
+        Grains whose 3 coordinates are unknowns (others are held fixed in the affine frame).
+    basis : ndarray, shape (n_cell, 3, 3)
+        Strain basis (:func:`cell_basis`).
+    target_stress : ndarray, shape (3, 3)
+        sigma_t, compression positive [Pa].
+
+    Returns
+    -------
+    H : scipy.sparse.csr_matrix, shape (3 n_free + n_cell,) * 2
+        Units: [N/m] position block, [N] coupling, [J] strain block.
+    dof : ndarray of int, shape (N,)
+        First row of each free grain, -1 for fixed grains.
+    """
+    free = np.asarray(free, bool)
+    nfree = int(free.sum())
+    dof = -np.ones(len(free), np.int64)
+    dof[free] = 3 * np.arange(nfree)
+    ncell = basis.shape[0]
+    m = nl.count
+    rows = np.empty(36 * m, np.int64)
+    cols = np.empty(36 * m, np.int64)
+    vals = np.empty(36 * m)
+    pc = np.zeros((3 * nfree, ncell))
+    cc = np.zeros((ncell, ncell))
+    nnz = _hessian(s, np.ascontiguousarray(cell), nl.i, nl.j, nl.shift, nl.e_star, nl.r_star, radii, dof,
+                   np.ascontiguousarray(basis), rows, cols, vals, pc, cc)
+    ndof = 3 * nfree + ncell
+    hpp = sp.coo_matrix((vals[:nnz], (rows[:nnz], cols[:nnz])), shape=(3 * nfree, 3 * nfree)).tocsr()
+    if ncell == 0:
+        return hpp, dof
+    volume = abs(np.linalg.det(cell))
+    st = np.asarray(target_stress, float)
+    tr = np.einsum("maa->m", basis)
+    sb = np.einsum("ab,mab->m", st, basis)
+    bb = np.einsum("map,npb,ab->mn", basis, basis, st)
+    ext = volume * (np.outer(sb, tr) - bb)
+    cc = cc + 0.5 * (ext + ext.T)
+    h = sp.bmat([[hpp, sp.csr_matrix(pc)], [sp.csr_matrix(pc.T), sp.csr_matrix(cc)]], format="csr")
+    assert h.shape == (ndof, ndof)
+    return h, dof

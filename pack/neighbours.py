@@ -1,0 +1,254 @@
+"""Verlet neighbour lists with a skin for a periodic, possibly sheared cell (numba kernels).
+
+A :class:`NeighbourList` stores candidate pairs (i, j, image shift n) whose gap at build time was below
+``skin``: the separation is ``d = (s_j - s_i + n) @ cell`` with UNWRAPPED fractional coordinates s, so
+no rounding is needed between rebuilds and several periodic images of the same pair (tiny cells) are
+handled. Building uses a cell list in fractional space when every perpendicular cell width holds at
+least three bins of size ``2 r_max + skin``; otherwise an all-pairs search over every image within
+reach. The list stays valid while
+
+.. math:: 2\\max_i |u_i| + \\lVert M - I \\rVert_2\\,(2 r_{max} + s) < s,
+
+where u_i is a grain's displacement relative to the affine motion of the cell since the build and
+M = cell_ref^{-1} cell is the cell deformation since the build (Allen & Tildesley, Computer Simulation
+of Liquids, 2nd ed. 2017, Sec. 5.3, Verlet list with the half-skin rule, extended to a deforming cell).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from emt import contact
+
+__all__ = ["NeighbourList", "build_neighbours", "needs_rebuild", "perpendicular_widths", "material_tables"]
+
+_eff_radius = numba.njit(cache=True)(contact.effective_radius)
+
+
+def perpendicular_widths(cell: np.ndarray) -> np.ndarray:
+    """Distances between opposite faces of the periodic cell [m] (V / |a_j x a_k|)."""
+    vol = abs(np.linalg.det(cell))
+    a1, a2, a3 = cell
+    return vol / np.array(
+        [np.linalg.norm(np.cross(a2, a3)), np.linalg.norm(np.cross(a3, a1)), np.linalg.norm(np.cross(a1, a2))]
+    )
+
+
+def material_tables(grains) -> tuple[np.ndarray, np.ndarray]:
+    """Tables E*[m_i, m_j] [Pa] and G*[m_i, m_j] [Pa] from ``emt.contact`` for every pair of materials."""
+    g = np.array([m.shear_modulus for m in grains])
+    nu = np.array([m.poisson_ratio for m in grains])
+    e_star = contact.effective_young_modulus(g[:, None], nu[:, None], g[None, :], nu[None, :])
+    g_star = contact.effective_shear_modulus(g[:, None], nu[:, None], g[None, :], nu[None, :])
+    return np.ascontiguousarray(e_star, dtype=float), np.ascontiguousarray(g_star, dtype=float)
+
+
+@dataclass(frozen=True)
+class NeighbourList:
+    """Candidate contact pairs valid until a grain moves more than half the skin.
+
+    Attributes
+    ----------
+    i, j : ndarray of int64, shape (M,)
+        Grain indices (i <= j; i == j only for a grain and its own periodic image).
+    shift : ndarray of float, shape (M, 3)
+        Integer image shift n (stored as float) in d = (s_j - s_i + n) @ cell.
+    e_star, r_star : ndarray, shape (M,)
+        Contact modulus [Pa] and effective radius [m] of each pair (from ``emt.contact``).
+    s_ref : ndarray, shape (N, 3)
+        Fractional coordinates at build time (unwrapped, as used with ``shift``).
+    cell_ref : ndarray, shape (3, 3)
+        Cell at build time [m].
+    skin : float
+        Verlet skin [m].
+    reach : float
+        2 r_max + skin [m], the longest pair separation the list covers.
+    binned : bool
+        True if built with the cell list, False if by all-pairs over images.
+    """
+
+    i: np.ndarray
+    j: np.ndarray
+    shift: np.ndarray
+    e_star: np.ndarray
+    r_star: np.ndarray
+    s_ref: np.ndarray
+    cell_ref: np.ndarray
+    skin: float
+    reach: float
+    binned: bool
+
+    @property
+    def count(self) -> int:
+        return int(self.i.shape[0])
+
+
+@numba.njit(cache=True)
+def _pair_ok(s, cell, radii, skin, a, b, n0, n1, n2):
+    dx = s[b, 0] - s[a, 0] + n0
+    dy = s[b, 1] - s[a, 1] + n1
+    dz = s[b, 2] - s[a, 2] + n2
+    x = dx * cell[0, 0] + dy * cell[1, 0] + dz * cell[2, 0]
+    y = dx * cell[0, 1] + dy * cell[1, 1] + dz * cell[2, 1]
+    z = dx * cell[0, 2] + dy * cell[1, 2] + dz * cell[2, 2]
+    cut = radii[a] + radii[b] + skin
+    return x * x + y * y + z * z < cut * cut
+
+
+@numba.njit(cache=True)
+def _binned_pairs(s, cell, radii, skin, nb, fill, out_i, out_j, out_n):
+    """Cell-list pair search; s must be wrapped into [0, 1). Returns the number of pairs."""
+    n = s.shape[0]
+    nbin = nb[0] * nb[1] * nb[2]
+    head = -np.ones(nbin, np.int64)
+    nxt = -np.ones(n, np.int64)
+    bx = np.empty((n, 3), np.int64)
+    for a in range(n):
+        for k in range(3):
+            c = int(s[a, k] * nb[k])
+            if c >= nb[k]:
+                c = nb[k] - 1
+            bx[a, k] = c
+        idx = (bx[a, 0] * nb[1] + bx[a, 1]) * nb[2] + bx[a, 2]
+        nxt[a] = head[idx]
+        head[idx] = a
+    count = 0
+    for a in range(n):
+        for o0 in range(-1, 2):
+            c0 = (bx[a, 0] + o0) % nb[0]
+            for o1 in range(-1, 2):
+                c1 = (bx[a, 1] + o1) % nb[1]
+                for o2 in range(-1, 2):
+                    c2 = (bx[a, 2] + o2) % nb[2]
+                    b = head[(c0 * nb[1] + c1) * nb[2] + c2]
+                    while b >= 0:
+                        if b > a:
+                            n0 = -np.round(s[b, 0] - s[a, 0])
+                            n1 = -np.round(s[b, 1] - s[a, 1])
+                            n2 = -np.round(s[b, 2] - s[a, 2])
+                            if _pair_ok(s, cell, radii, skin, a, b, n0, n1, n2):
+                                if fill:
+                                    out_i[count] = a
+                                    out_j[count] = b
+                                    out_n[count, 0] = n0
+                                    out_n[count, 1] = n1
+                                    out_n[count, 2] = n2
+                                count += 1
+                        b = nxt[b]
+    return count
+
+
+@numba.njit(cache=True)
+def _all_pairs(s, cell, radii, skin, span, fill, out_i, out_j, out_n):
+    """All pairs over every periodic image within reach; span[k] = reach / width_k."""
+    n = s.shape[0]
+    count = 0
+    for a in range(n):
+        for b in range(a, n):
+            ds0 = s[b, 0] - s[a, 0]
+            ds1 = s[b, 1] - s[a, 1]
+            ds2 = s[b, 2] - s[a, 2]
+            lo0 = int(np.ceil(-ds0 - span[0]))
+            hi0 = int(np.floor(-ds0 + span[0]))
+            lo1 = int(np.ceil(-ds1 - span[1]))
+            hi1 = int(np.floor(-ds1 + span[1]))
+            lo2 = int(np.ceil(-ds2 - span[2]))
+            hi2 = int(np.floor(-ds2 + span[2]))
+            for n0 in range(lo0, hi0 + 1):
+                for n1 in range(lo1, hi1 + 1):
+                    for n2 in range(lo2, hi2 + 1):
+                        if a == b:
+                            # a grain and its own image: keep one of +n / -n, never n = 0
+                            if n0 < 0 or (n0 == 0 and (n1 < 0 or (n1 == 0 and n2 <= 0))):
+                                continue
+                        if _pair_ok(s, cell, radii, skin, a, b, float(n0), float(n1), float(n2)):
+                            if fill:
+                                out_i[count] = a
+                                out_j[count] = b
+                                out_n[count, 0] = n0
+                                out_n[count, 1] = n1
+                                out_n[count, 2] = n2
+                            count += 1
+    return count
+
+
+@numba.njit(cache=True)
+def _pair_constants(i, j, material, radii, e_table, e_out, r_out):
+    for c in range(i.shape[0]):
+        e_out[c] = e_table[material[i[c]], material[j[c]]]
+        r_out[c] = _eff_radius(radii[i[c]], radii[j[c]])
+
+
+def build_neighbours(
+    s: np.ndarray, cell: np.ndarray, radii: np.ndarray, material: np.ndarray, e_table: np.ndarray, skin: float
+) -> tuple[NeighbourList, np.ndarray]:
+    """Build a neighbour list; returns it and the WRAPPED fractional coordinates it refers to.
+
+    Parameters
+    ----------
+    s : ndarray, shape (N, 3)
+        Fractional coordinates (any image).
+    cell : ndarray, shape (3, 3)
+        Rows are the cell vectors [m].
+    radii : ndarray, shape (N,)
+        Grain radii [m].
+    material : ndarray of int, shape (N,)
+        Material index per grain.
+    e_table : ndarray, shape (n_mat, n_mat)
+        Contact modulus E* per material pair [Pa] (:func:`material_tables`).
+    skin : float
+        Verlet skin [m], >= 0.
+    """
+    s = np.ascontiguousarray(s - np.floor(s), dtype=float)
+    s[s >= 1.0] = 0.0
+    cell = np.ascontiguousarray(cell, dtype=float)
+    radii = np.ascontiguousarray(radii, dtype=float)
+    reach = 2.0 * float(np.max(radii)) + float(skin)
+    widths = perpendicular_widths(cell)
+    nb = np.floor(widths / reach).astype(np.int64)
+    dummy_i = np.zeros(0, np.int64)
+    dummy_n = np.zeros((0, 3))
+    binned = bool(np.all(nb >= 3))
+    if binned:
+        m = _binned_pairs(s, cell, radii, float(skin), nb, False, dummy_i, dummy_i, dummy_n)
+        out_i, out_j, out_n = np.empty(m, np.int64), np.empty(m, np.int64), np.empty((m, 3))
+        _binned_pairs(s, cell, radii, float(skin), nb, True, out_i, out_j, out_n)
+    else:
+        span = reach / widths
+        m = _all_pairs(s, cell, radii, float(skin), span, False, dummy_i, dummy_i, dummy_n)
+        out_i, out_j, out_n = np.empty(m, np.int64), np.empty(m, np.int64), np.empty((m, 3))
+        _all_pairs(s, cell, radii, float(skin), span, True, out_i, out_j, out_n)
+    e_out, r_out = np.empty(m), np.empty(m)
+    _pair_constants(out_i, out_j, np.ascontiguousarray(material, dtype=np.int64), radii, e_table, e_out, r_out)
+    nl = NeighbourList(
+        i=out_i, j=out_j, shift=out_n, e_star=e_out, r_star=r_out, s_ref=s.copy(), cell_ref=cell.copy(),
+        skin=float(skin), reach=reach, binned=binned,
+    )
+    return nl, s
+
+
+@numba.njit(cache=True)
+def _max_disp2(s, s_ref, cell):
+    best = 0.0
+    for a in range(s.shape[0]):
+        d0 = s[a, 0] - s_ref[a, 0]
+        d1 = s[a, 1] - s_ref[a, 1]
+        d2 = s[a, 2] - s_ref[a, 2]
+        x = d0 * cell[0, 0] + d1 * cell[1, 0] + d2 * cell[2, 0]
+        y = d0 * cell[0, 1] + d1 * cell[1, 1] + d2 * cell[2, 1]
+        z = d0 * cell[0, 2] + d1 * cell[1, 2] + d2 * cell[2, 2]
+        v = x * x + y * y + z * z
+        if v > best:
+            best = v
+    return best
+
+
+def needs_rebuild(nl: NeighbourList, s: np.ndarray, cell: np.ndarray) -> bool:
+    """True when the list may miss a contact (half-skin rule with the cell deformation term)."""
+    u = np.sqrt(_max_disp2(s, nl.s_ref, cell))
+    m = np.linalg.solve(nl.cell_ref, cell) - np.eye(3)
+    strain = np.linalg.norm(m, 2)
+    return bool(2.0 * u + strain * nl.reach >= nl.skin)

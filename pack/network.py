@@ -1,0 +1,173 @@
+"""Contact network statistics: coordination (mechanical, S4 eq. 33), rattlers, fabric, forces, stress.
+
+Rattler rule (frictionless, d + 1 = 4 in three dimensions): a grain with fewer than 4 contacts cannot
+be in stable force balance with frictionless contacts; it is removed together with its contacts, and
+the removal is repeated until every remaining grain has at least 4 contacts with other remaining
+grains (iterative rattler removal; e.g. O'Hern, Silbert, Liu & Nagel 2003, Phys. Rev. E 68, 011306,
+Sec. III). ``coordination`` is then Z = 2 N_c' / N' over the remaining (mechanically active) grains;
+``coordination_eq33`` is S4 eq. 33, Z = (2 N_c - N_1) / (N - N_0 - N_1), which removes only the
+grains with zero or one contact, without iteration.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from pack.state import PackState
+
+__all__ = ["ContactNetwork", "contact_network", "rattlers", "RATTLER_MIN_CONTACTS", "pack_contacts"]
+
+#: d + 1 contacts are needed for frictionless force balance in d = 3 (see module docstring).
+RATTLER_MIN_CONTACTS = 4
+
+
+@numba.njit(cache=True)
+def _rattlers(n, ci, cj, min_contacts):
+    count = np.zeros(n, np.int64)
+    for c in range(ci.shape[0]):
+        count[ci[c]] += 1
+        count[cj[c]] += 1
+    alive = np.ones(ci.shape[0], np.bool_)
+    removed = np.zeros(n, np.bool_)
+    changed = True
+    while changed:
+        changed = False
+        for g in range(n):
+            if not removed[g] and count[g] < min_contacts:
+                removed[g] = True
+                changed = True
+        if changed:
+            for c in range(ci.shape[0]):
+                if alive[c] and (removed[ci[c]] or removed[cj[c]]):
+                    alive[c] = False
+                    count[ci[c]] -= 1
+                    count[cj[c]] -= 1
+    return removed, alive
+
+
+def rattlers(n: int, i: np.ndarray, j: np.ndarray, min_contacts: int = RATTLER_MIN_CONTACTS):
+    """Iterative rattler removal. Returns (rattler mask (N,), mask of contacts between non-rattlers (M,))."""
+    return _rattlers(int(n), np.asarray(i, np.int64), np.asarray(j, np.int64), int(min_contacts))
+
+
+@dataclass(frozen=True)
+class ContactNetwork:
+    """Statistics of a pack's contact network (see module docstring for the rattler rule).
+
+    Attributes
+    ----------
+    coordination : float
+        Mechanical Z over non-rattlers after iterative removal of grains with < 4 contacts [-].
+    coordination_eq33 : float
+        S4 eq. 33: (2 N_c - N_1) / (N - N_0 - N_1) [-].
+    coordination_std : float
+        Standard deviation of the contact count over non-rattlers [-].
+    rattler_fraction : float
+        Fraction of grains that are rattlers [-].
+    rattlers : ndarray of bool, shape (N,)
+        Rattler mask.
+    contacts_per_grain : ndarray of int, shape (N,)
+        All contacts of each grain (rattlers included).
+    fabric : ndarray, shape (3, 3)
+        Fabric tensor <n (x) n> over non-rattler contacts [-] (trace 1).
+    forces : ndarray, shape (M,)
+        Normal force of every contact [N].
+    i, j : ndarray of int, shape (M,)
+        Contact pairs.
+    branch : ndarray, shape (M, 3)
+        Branch vectors x_j - x_i (minimum image) [m].
+    overlap : ndarray, shape (M,)
+        Overlaps [m].
+    stress : ndarray, shape (3, 3)
+        sigma = (1/V) sum_c f_c n_c (x) l_c (S4 eq. 22), compression positive [Pa].
+    pressure : float
+        trace(stress) / 3 [Pa].
+    n_contacts : int
+        Number of contacts M.
+    """
+
+    coordination: float
+    coordination_eq33: float
+    coordination_std: float
+    rattler_fraction: float
+    rattlers: np.ndarray
+    contacts_per_grain: np.ndarray
+    fabric: np.ndarray
+    forces: np.ndarray
+    i: np.ndarray
+    j: np.ndarray
+    branch: np.ndarray
+    overlap: np.ndarray
+    stress: np.ndarray
+    pressure: float
+    n_contacts: int
+
+    @property
+    def mean_force(self) -> float:
+        """Mean normal force [N]."""
+        return float(self.forces.mean()) if self.forces.size else 0.0
+
+
+def pack_contacts(state: PackState):
+    """Contacts of a state via a skin-free neighbour list: (i, j, branch, overlap, force)."""
+    from pack.forces import contact_arrays
+    from pack.neighbours import build_neighbours, material_tables
+
+    e_table, _ = material_tables(state.grains)
+    s = state.positions @ np.linalg.inv(state.cell)
+    radii = np.ascontiguousarray(state.radii, float)
+    nl, s_w = build_neighbours(s, state.cell, radii, state.material, e_table, 0.0)
+    i, j, branch, overlap, force, _ = contact_arrays(s_w, state.cell, nl, radii)
+    return i, j, branch, overlap, force
+
+
+def contact_network(state: PackState) -> ContactNetwork:
+    """Contact network statistics of a pack state (Hertz forces from ``emt.contact``).
+
+    Parameters
+    ----------
+    state : PackState
+        Grains in their periodic cell [m].
+
+    Returns
+    -------
+    ContactNetwork
+
+    Examples
+    --------
+    >>> from pack.generate import lattice
+    >>> net = contact_network(lattice("sc", cells=(3, 3, 3), diameter=1e-3, radius_disorder=0.0))
+    >>> net.n_contacts  # touching exactly: zero overlap is not a contact
+    0
+    """
+    n = state.n
+    i, j, branch, overlap, force = pack_contacts(state)
+    m = len(i)
+    count = np.bincount(i, minlength=n) + np.bincount(j, minlength=n)
+    ratt, alive = rattlers(n, i, j)
+    n_active = int((~ratt).sum())
+    if n_active:
+        cnt_active = np.bincount(i[alive], minlength=n) + np.bincount(j[alive], minlength=n)
+        z = 2.0 * int(alive.sum()) / n_active
+        z_std = float(np.std(cnt_active[~ratt]))
+    else:
+        z, z_std = 0.0, 0.0
+    n0 = int((count == 0).sum())
+    n1 = int((count == 1).sum())
+    z33 = (2.0 * m - n1) / (n - n0 - n1) if n - n0 - n1 > 0 else 0.0
+    length = np.linalg.norm(branch, axis=1) if m else np.zeros(0)
+    normal = branch / length[:, None] if m else np.zeros((0, 3))
+    if alive.any():
+        fabric = np.einsum("ca,cb->ab", normal[alive], normal[alive]) / int(alive.sum())
+    else:
+        fabric = np.zeros((3, 3))
+    stress = np.einsum("c,ca,cb->ab", force, normal, branch) / state.volume if m else np.zeros((3, 3))
+    return ContactNetwork(
+        coordination=float(z), coordination_eq33=float(z33), coordination_std=z_std,
+        rattler_fraction=float(ratt.mean()) if n else 0.0, rattlers=ratt, contacts_per_grain=count,
+        fabric=fabric, forces=force, i=i, j=j, branch=branch, overlap=overlap, stress=stress,
+        pressure=float(np.trace(stress) / 3.0), n_contacts=int(m),
+    )

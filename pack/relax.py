@@ -1,0 +1,566 @@
+"""Relaxation of a frictionless Hertz pack to a target pressure (or full stress) in a deformable cell.
+
+``compress`` minimises the enthalpy H = U + pV (U: Hertz contact energy, :mod:`pack.forces`) over grain
+positions and the cell strain, first with FIRE on positions plus a scaled cell strain (an ASE-style
+unit-cell filter), then — when close — with damped Newton steps on the sparse enthalpy Hessian.
+
+FIRE (Bitzek, Koskinen, Gähler, Moseler & Gumbsch 2006, Phys. Rev. Lett. 97, 170201; with the
+semi-implicit Euler step and half back-step of Guénolé et al. 2020, Comput. Mater. Sci. 175, 109584,
+"FIRE 2.0") runs in reduced units: length = mean diameter d, force f0 = p d^2, unit mass per degree
+of freedom. The cell strain e enters as a coordinate q = e L with L = sqrt(N) d / 2, so a unit of cell
+"displacement" has a stiffness comparable to one grain's (the box bulk stiffness V K ~ N Z k d^2 / 36
+divided by L^2). The time step is capped each step by 1 / sqrt(lambda), lambda a Gershgorin bound of
+the largest Hessian eigenvalue (2 max_i sum_c k_c), so stiff contacts never destabilise it.
+
+Newton stage: unknowns are the positions of every grain that has a contact (rattlers too, so the
+pinned grain does not absorb their unbalanced force) except one pinned non-rattler grain (translation
+invariance), plus the cell strains. Each step solves (H + mu D) dx = -g with scipy.sparse.linalg.splu
+(Levenberg damping mu, D = diag|H|) and is accepted when |g|^2 decreases; otherwise mu grows. Failure
+returns to FIRE with a tighter hand-over threshold.
+
+Convergence (both required): residual = max |net force| over non-rattler grains / mean contact force
+<= force_tol, and pressure_residual = max(|p - p_t|, max_m |(sigma - sigma_t):B_m|) / p_t <=
+pressure_tol (p = tr(sigma)/3 from S4 eq. 22; B_m the free cell strain directions). Rattlers: iterative
+removal of grains with fewer than 4 contacts (:mod:`pack.network`).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from emt import Grain
+from pack.forces import ForceEval, cell_basis, cell_gradient, contact_arrays, enthalpy_hessian, evaluate
+from pack.generate import as_grains
+from pack.neighbours import build_neighbours, material_tables, needs_rebuild
+from pack.network import rattlers
+from pack.state import PackState
+
+__all__ = ["FireSpec", "CompressResult", "CompressHistory", "CompressProgress", "compress"]
+
+
+@dataclass(frozen=True)
+class FireSpec:
+    """FIRE parameters (jax-md names), in the reduced units of the module docstring.
+
+    Attributes
+    ----------
+    dt_start : float
+        Initial time step [reduced time].
+    dt_max : float
+        Largest time step [reduced time]; the step is also capped by 1/sqrt(lambda_max) each step.
+    n_min : int
+        Downhill steps before dt may grow.
+    f_inc, f_dec : float
+        dt growth / shrink factors.
+    alpha_start, f_alpha : float
+        Initial velocity-mixing parameter and its decay factor.
+    max_step : float
+        Largest displacement of any coordinate per step, as a fraction of the smallest radius [-].
+    """
+
+    dt_start: float = 0.05
+    dt_max: float = 1.0
+    n_min: int = 5
+    f_inc: float = 1.1
+    f_dec: float = 0.5
+    alpha_start: float = 0.1
+    f_alpha: float = 0.99
+    max_step: float = 0.1
+
+
+@dataclass(frozen=True)
+class CompressProgress:
+    """Progress record passed to the ``progress`` callback."""
+
+    iteration: int
+    stage: str
+    residual: float
+    pressure: float
+    pressure_residual: float
+    solid_fraction: float
+    wall_time: float
+
+
+@dataclass(frozen=True)
+class CompressHistory:
+    """Convergence history (one row every ``HISTORY_EVERY`` FIRE steps and every Newton step)."""
+
+    iteration: np.ndarray
+    stage: tuple[str, ...]
+    residual: np.ndarray
+    pressure_residual: np.ndarray
+    wall_time: np.ndarray
+
+
+@dataclass(frozen=True)
+class CompressResult:
+    """Outcome of :func:`compress`.
+
+    Attributes
+    ----------
+    converged : bool
+        Both criteria met (module docstring).
+    pressure : float
+        Final mean stress tr(sigma)/3 from contacts (S4 eq. 22), compression positive [Pa].
+    solid_fraction : float
+        Final solid fraction [-].
+    residual : float
+        Max net force on a non-rattler / mean contact force [-].
+    pressure_residual : float
+        Relative stress mismatch [-] (module docstring).
+    iterations : int
+        FIRE steps + Newton steps.
+    newton_iterations : int
+        Newton steps (included in ``iterations``).
+    rebuilds : int
+        Neighbour-list builds (including the first).
+    wall_time : float
+        [s].
+    state : PackState
+        Final state.
+    message : str
+        Why it stopped.
+    history : CompressHistory
+    target_stress : ndarray, shape (3, 3)
+        sigma_t [Pa].
+    method : str
+    """
+
+    converged: bool
+    pressure: float
+    solid_fraction: float
+    residual: float
+    pressure_residual: float
+    iterations: int
+    newton_iterations: int
+    rebuilds: int
+    wall_time: float
+    state: PackState
+    message: str
+    history: CompressHistory = field(repr=False)
+    target_stress: np.ndarray = field(repr=False)
+    method: str = "fire+newton"
+
+
+#: FIRE steps between history rows / full (rattler-aware) convergence checks.
+HISTORY_EVERY = 50
+#: FIRE hands over to Newton below this residual (and 10x this pressure residual) ...
+NEWTON_SWITCH = 1e-2
+#: ... and each failed Newton attempt divides the threshold by this factor.
+NEWTON_SWITCH_FACTOR = 10.0
+#: Newton steps per attempt.
+NEWTON_MAX_STEPS = 40
+#: Verlet skin as a fraction of the mean diameter.
+SKIN_FRACTION = 0.2
+
+
+class _System:
+    """Mutable working set: fractional coordinates, cell, neighbour list, evaluations."""
+
+    def __init__(self, state: PackState, grains, target_stress, cell_dof: str, skin: float):
+        self.radii = np.ascontiguousarray(state.radii, float)
+        self.material = np.ascontiguousarray(state.material, np.int64)
+        self.grains = grains
+        self.e_table, _ = material_tables(grains)
+        self.cell = np.array(state.cell, float)
+        self.s = state.positions @ np.linalg.inv(self.cell)
+        self.target = np.asarray(target_stress, float)
+        self.p_t = float(np.trace(self.target) / 3.0)
+        self.basis = cell_basis(cell_dof)
+        self.skin = skin
+        self.rebuilds = 0
+        self.nl = None
+        self.rebuild()
+
+    def rebuild(self):
+        self.nl, self.s = build_neighbours(self.s, self.cell, self.radii, self.material, self.e_table, self.skin)
+        self.rebuilds += 1
+
+    def maybe_rebuild(self):
+        if needs_rebuild(self.nl, self.s, self.cell):
+            self.rebuild()
+
+    @property
+    def volume(self) -> float:
+        return float(abs(np.linalg.det(self.cell)))
+
+    def evaluate(self) -> ForceEval:
+        return evaluate(self.s, self.cell, self.nl, self.radii)
+
+    def cell_force(self, ev: ForceEval) -> np.ndarray:
+        """-dH/de_m [J]."""
+        return -cell_gradient(ev.virial, self.volume, self.target, self.basis)
+
+    def stress(self, ev: ForceEval) -> np.ndarray:
+        return ev.virial / self.volume
+
+    def pressure_residual(self, ev: ForceEval) -> float:
+        sig = self.stress(ev)
+        dev = np.abs(np.einsum("ab,mab->m", sig - self.target, self.basis))
+        worst = max(abs(np.trace(sig) / 3.0 - self.p_t), float(dev.max()) if dev.size else 0.0)
+        return worst / self.p_t
+
+    def move(self, dx: np.ndarray | None, de: np.ndarray | None):
+        """Displace grains by dx [m] (N,3) in the current frame, then strain the cell by sum de_m B_m."""
+        if dx is not None:
+            self.s = self.s + dx @ np.linalg.inv(self.cell)
+        if de is not None and de.size:
+            f = np.eye(3) + np.einsum("m,mab->ab", de, self.basis)
+            self.cell = self.cell @ f.T
+
+    def contacts(self):
+        return contact_arrays(self.s, self.cell, self.nl, self.radii)
+
+    def residual(self, ev: ForceEval) -> tuple[float, np.ndarray]:
+        """Rattler-aware force residual and the rattler mask."""
+        i, j, _, _, _, _ = self.contacts()
+        ratt, _ = rattlers(len(self.radii), i, j)
+        if ev.n_contacts == 0 or ev.mean_force <= 0:
+            return float("inf"), ratt
+        active = ~ratt
+        if not active.any():
+            return float("inf"), ratt
+        fmax = float(np.sqrt((ev.forces[active] ** 2).sum(axis=1).max()))
+        return fmax / ev.mean_force, ratt
+
+    def quick_residual(self, ev: ForceEval) -> float:
+        """A lower bound of :meth:`residual` (max over grains with >= 4 contacts, a superset of non-rattlers)."""
+        if ev.n_contacts == 0 or ev.mean_force <= 0:
+            return float("inf")
+        mask = ev.contacts_per_grain >= 4
+        if not mask.any():
+            return float("inf")
+        return float(np.sqrt((ev.forces[mask] ** 2).sum(axis=1).max())) / ev.mean_force
+
+    def to_state(self, template: PackState) -> PackState:
+        s = self.s - np.floor(self.s)
+        return PackState(cell=self.cell.copy(), positions=s @ self.cell, radii=template.radii.copy(),
+                         material=template.material.copy(), grains=self.grains, rotations=template.rotations)
+
+
+def _check_inputs(p: PackState, grains, pressure, target_stress, friction, force_tol, pressure_tol, max_iterations):
+    if not isinstance(p, PackState):
+        raise ValueError(f"state = {type(p).__name__} must be a pack.PackState")
+    if p.n < 1:
+        raise ValueError(f"number of grains = {p.n} is outside the allowed range [1, inf)")
+    r = np.asarray(p.radii, float)
+    if not np.all(np.isfinite(r)) or np.any(r <= 0):
+        bad = r[~(np.isfinite(r) & (r > 0))][0]
+        raise ValueError(f"radius = {bad!r} is outside the allowed range (0, inf) [m]")
+    if not np.all(np.isfinite(p.positions)):
+        raise ValueError("positions contain non-finite values; allowed: finite coordinates [m]")
+    if abs(np.linalg.det(p.cell)) <= 0 or not np.all(np.isfinite(p.cell)):
+        raise ValueError(f"cell = {p.cell.tolist()!r} must be finite with non-zero volume [m]")
+    mats = as_grains(grains) if grains is not None else tuple(p.grains)
+    if np.any(p.material < 0) or np.max(p.material) >= len(mats):
+        raise ValueError(f"material index {int(np.max(p.material))} is outside the allowed range [0, {len(mats) - 1}]")
+    if target_stress is None:
+        if not (np.isfinite(pressure) and pressure > 0):
+            raise ValueError(f"pressure = {pressure!r} is outside the allowed range (0, inf) [Pa]")
+        st = float(pressure) * np.eye(3)
+    else:
+        st = np.asarray(target_stress, float)
+        if st.shape != (3, 3) or not np.all(np.isfinite(st)) or not np.allclose(st, st.T):
+            raise ValueError(f"target_stress = {target_stress!r} must be a finite symmetric 3x3 array [Pa]")
+        if np.trace(st) <= 0:
+            raise ValueError(f"target_stress trace/3 = {np.trace(st) / 3!r} is outside the allowed range (0, inf) [Pa]")
+    if not (np.isfinite(friction) and friction >= 0):
+        raise ValueError(f"friction = {friction!r} is outside the allowed range [0, inf)")
+    if not (np.isfinite(force_tol) and force_tol > 0):
+        raise ValueError(f"force_tol = {force_tol!r} is outside the allowed range (0, inf)")
+    if not (np.isfinite(pressure_tol) and pressure_tol > 0):
+        raise ValueError(f"pressure_tol = {pressure_tol!r} is outside the allowed range (0, inf)")
+    if int(max_iterations) < 1:
+        raise ValueError(f"max_iterations = {max_iterations!r} is outside the allowed range [1, inf)")
+    return mats, st
+
+
+def compress(
+    p: PackState,
+    grains: Grain | tuple[Grain, ...] | None = None,
+    pressure: float = 1e5,
+    protocol: str = "frictionless",
+    friction: float = 0.3,
+    force_tol: float = 1e-8,
+    pressure_tol: float = 1e-6,
+    max_iterations: int = 200_000,
+    tangential: bool = False,
+    method: str = "auto",
+    progress: Callable[[CompressProgress], None] | None = None,
+    target_stress=None,
+    cell_dof: str = "full",
+    fire: FireSpec = FireSpec(),
+    seed: int | None = None,
+) -> CompressResult:
+    """Relax a pack to a target pressure (frictionless) — see the module docstring for the algorithm.
+
+    Parameters
+    ----------
+    p : PackState
+        Starting pack (e.g. :func:`pack.random_pack`, loose; or :func:`pack.lattice`).
+    grains : emt.Grain, tuple of emt.Grain or None
+        Material(s), one per material index; None keeps ``p.grains``.
+    pressure : float
+        Target mean stress p, compression positive [Pa], > 0.
+    protocol : {"frictionless", "frictional"}
+        ``frictional`` dispatches to ``pack.frictional.compress_frictional``.
+    friction : float
+        Coulomb friction coefficient [-], >= 0 (used by the frictional protocol only).
+    force_tol : float
+        Tolerance on max net force on a non-rattler / mean contact force [-].
+    pressure_tol : float
+        Relative tolerance on the stress [-].
+    max_iterations : int
+        Largest number of FIRE + Newton steps.
+    tangential : bool
+        Mindlin tangential springs (frictional protocol only; the frictionless energy has none).
+    method : {"auto", "fire", "fire+newton"}
+        ``auto`` = ``fire+newton``.
+    progress : callable or None
+        Called with a :class:`CompressProgress` every ``HISTORY_EVERY`` FIRE steps and each Newton step.
+    target_stress : array_like (3, 3) or None
+        Full target stress sigma_t, compression positive [Pa]; overrides ``pressure``.
+    cell_dof : {"full", "axes", "isotropic", "fixed"}
+        Which cell strains relax (6, 3, 1 or 0 dof).
+    fire : FireSpec
+        FIRE parameters.
+    seed : int or None
+        Unused by the deterministic frictionless solver (recorded for the frictional protocol).
+
+    Returns
+    -------
+    CompressResult
+    """
+    mats, st = _check_inputs(p, grains, pressure, target_stress, friction, force_tol, pressure_tol, max_iterations)
+    if protocol == "frictional":
+        try:
+            from pack.frictional import compress_frictional
+        except ImportError as exc:  # engineer B2's module
+            raise NotImplementedError(
+                "protocol='frictional' needs pack.frictional.compress_frictional, which is not available yet"
+            ) from exc
+        return compress_frictional(
+            p, grains=mats, pressure=pressure, friction=friction, force_tol=force_tol, pressure_tol=pressure_tol,
+            max_iterations=max_iterations, tangential=tangential, method=method, progress=progress,
+            target_stress=target_stress, cell_dof=cell_dof, fire=fire, seed=seed,
+        )
+    if protocol != "frictionless":
+        raise ValueError(f"protocol = {protocol!r} is not one of 'frictionless', 'frictional'")
+    if method not in ("auto", "fire", "fire+newton"):
+        raise ValueError(f"method = {method!r} is not one of 'auto', 'fire', 'fire+newton'")
+    if tangential:
+        raise ValueError("tangential = True needs protocol='frictional' (frictionless packs carry 3 dof per grain)")
+    cell_basis(cell_dof)  # validates the name
+    use_newton = method in ("auto", "fire+newton")
+    t0 = time.perf_counter()
+    dbar = float(2.0 * np.mean(p.radii))
+    sysm = _System(p, mats, st, cell_dof, SKIN_FRACTION * dbar)
+    return _run(p, sysm, fire, force_tol, pressure_tol, int(max_iterations), use_newton, progress, t0,
+                "fire+newton" if use_newton else "fire")
+
+
+def _run(p, sysm: _System, fire: FireSpec, force_tol, pressure_tol, max_iterations, use_newton, progress, t0, method):
+    n = len(sysm.radii)
+    dbar = float(2.0 * np.mean(sysm.radii))
+    f0 = sysm.p_t * dbar * dbar
+    L = 0.5 * np.sqrt(n) * dbar
+    ncell = sysm.basis.shape[0]
+    max_step = fire.max_step * float(np.min(sysm.radii)) / dbar
+    hist_it, hist_stage, hist_res, hist_pres, hist_t = [], [], [], [], []
+
+    def record(it, stage, res, ev):
+        pres = sysm.pressure_residual(ev)
+        hist_it.append(it); hist_stage.append(stage); hist_res.append(res); hist_pres.append(pres)
+        hist_t.append(time.perf_counter() - t0)
+        if progress is not None:
+            progress(CompressProgress(it, stage, res, float(np.trace(sysm.stress(ev)) / 3.0), pres,
+                                      float(np.sum(4.0 / 3.0 * np.pi * sysm.radii**3) / sysm.volume),
+                                      time.perf_counter() - t0))
+
+    v = np.zeros(3 * n + ncell)
+    dt = fire.dt_start
+    alpha = fire.alpha_start
+    n_pos = 0
+    it = 0
+    newton_its = 0
+    switch = NEWTON_SWITCH
+    message = ""
+    converged = False
+    ev = sysm.evaluate()
+    res = float("inf")
+    while True:
+        # ---- convergence check
+        pres = sysm.pressure_residual(ev)
+        quick = sysm.quick_residual(ev)
+        full_check = (quick <= force_tol and pres <= pressure_tol) or it % HISTORY_EVERY == 0
+        if full_check:
+            res, _ = sysm.residual(ev)
+            if it % HISTORY_EVERY == 0:
+                record(it, "fire", res, ev)
+            if res <= force_tol and pres <= pressure_tol:
+                converged = True
+                message = f"converged after {it} iterations ({newton_its} Newton)"
+                break
+        if not np.all(np.isfinite(ev.forces)) or not np.isfinite(ev.energy):
+            message = f"stopped: non-finite forces at iteration {it}"
+            break
+        if it >= max_iterations:
+            message = f"stopped: max_iterations = {max_iterations} reached (not converged)"
+            break
+        # ---- Newton hand-over
+        if use_newton and quick <= switch and pres <= 10 * switch:
+            ok, k, ev = _newton(sysm, force_tol, pressure_tol, max_iterations - it, L, record, it)
+            it += k
+            newton_its += k
+            res, _ = sysm.residual(ev)
+            pres = sysm.pressure_residual(ev)
+            if res <= force_tol and pres <= pressure_tol:
+                converged = True
+                message = f"converged after {it} iterations ({newton_its} Newton)"
+                break
+            switch /= NEWTON_SWITCH_FACTOR
+            v[:] = 0.0
+            dt = fire.dt_start
+            alpha = fire.alpha_start
+            n_pos = 0
+            continue
+        # ---- one FIRE 2.0 step (reduced units)
+        force = np.empty(3 * n + ncell)
+        force[: 3 * n] = ev.forces.ravel() / f0
+        if ncell:
+            force[3 * n:] = sysm.cell_force(ev) / (L * f0)
+        lam = 2.0 * max(float(ev.stiffness_sum.max()) if n else 0.0, ev.cell_stiffness / (L * L)) * dbar / f0
+        dt_cap = min(fire.dt_max, 1.0 / np.sqrt(lam)) if lam > 0 else fire.dt_max
+        power = float(force @ v)
+        if power >= 0:
+            n_pos += 1
+            if n_pos > fire.n_min:
+                dt = min(dt * fire.f_inc, dt_cap)
+                alpha *= fire.f_alpha
+        else:
+            n_pos = 0
+            back = -0.5 * dt * v
+            _apply(sysm, back, n, ncell, dbar, L)
+            dt = dt * fire.f_dec
+            alpha = fire.alpha_start
+            v[:] = 0.0
+        dt = min(dt, dt_cap)
+        v += dt * force
+        fnorm = np.linalg.norm(force)
+        if fnorm > 0:
+            v = (1.0 - alpha) * v + alpha * np.linalg.norm(v) * force / fnorm
+        step = dt * v
+        biggest = float(np.abs(step).max())
+        if biggest > max_step:  # cap the step AND the velocity (so a back-step is capped too)
+            step *= max_step / biggest
+            v *= max_step / biggest
+        _apply(sysm, step, n, ncell, dbar, L)
+        sysm.maybe_rebuild()
+        ev = sysm.evaluate()
+        it += 1
+    if not hist_it or hist_it[-1] != it:
+        record(it, "final", res, ev)
+    state = sysm.to_state(p)
+    history = CompressHistory(np.array(hist_it), tuple(hist_stage), np.array(hist_res), np.array(hist_pres),
+                              np.array(hist_t))
+    return CompressResult(
+        converged=bool(converged), pressure=float(np.trace(sysm.stress(ev)) / 3.0),
+        solid_fraction=state.solid_fraction, residual=float(res), pressure_residual=float(sysm.pressure_residual(ev)),
+        iterations=int(it), newton_iterations=int(newton_its), rebuilds=int(sysm.rebuilds),
+        wall_time=time.perf_counter() - t0, state=state, message=message, history=history,
+        target_stress=sysm.target.copy(), method=method,
+    )
+
+
+def _apply(sysm: _System, step: np.ndarray, n: int, ncell: int, dbar: float, L: float):
+    dx = step[: 3 * n].reshape(n, 3) * dbar
+    de = step[3 * n:] * dbar / L if ncell else None
+    sysm.move(dx, de)
+
+
+def _gradient(sysm: _System, ev: ForceEval, free: np.ndarray, L: float) -> np.ndarray:
+    g = -ev.forces[free].ravel()
+    if sysm.basis.shape[0]:
+        g = np.concatenate([g, -sysm.cell_force(ev) / L])
+    return g
+
+
+def _newton(sysm: _System, force_tol, pressure_tol, budget, L, record, it0):
+    """Damped Newton on the enthalpy; returns (success, steps, evaluation)."""
+    n = len(sysm.radii)
+    ncell = sysm.basis.shape[0]
+    ev = sysm.evaluate()
+    mu = 0.0
+    steps = 0
+    rmin = float(np.min(sysm.radii))
+    while steps < min(budget, NEWTON_MAX_STEPS):
+        i, j, _, _, _, _ = sysm.contacts()
+        ratt, _ = rattlers(n, i, j)
+        free = ev.contacts_per_grain > 0
+        active = np.nonzero(~ratt)[0]
+        if active.size == 0:
+            return False, steps, ev
+        free[active[0]] = False  # pin one non-rattler: translation invariance
+        h, dof = enthalpy_hessian(sysm.s, sysm.cell, sysm.nl, sysm.radii, free, sysm.basis, sysm.target)
+        if ncell:
+            scale = np.ones(h.shape[0])
+            scale[-ncell:] = 1.0 / L
+            dsc = sp.diags(scale)
+            h = (dsc @ h @ dsc).tocsc()
+        else:
+            h = h.tocsc()
+        g = _gradient(sysm, ev, free, L)
+        merit = float(g @ g)
+        diag = np.abs(h.diagonal())
+        dmean = float(diag.mean()) if diag.size else 1.0
+        dreg = sp.diags(diag + 1e-12 * dmean)
+        accepted = False
+        for _attempt in range(8):
+            try:
+                lu = spla.splu((h + mu * dreg).tocsc(), permc_spec="MMD_AT_PLUS_A")
+                step = -lu.solve(g)
+            except RuntimeError:  # exactly singular
+                mu = max(10.0 * mu, 1e-8)
+                continue
+            if not np.all(np.isfinite(step)):
+                mu = max(10.0 * mu, 1e-8)
+                continue
+            nf = 3 * int(free.sum())
+            dx_free = step[:nf].reshape(-1, 3)
+            biggest = float(np.abs(dx_free).max()) if nf else 0.0
+            cap = 0.1 * rmin
+            if biggest > cap:
+                step = step * (cap / biggest)
+                dx_free = step[:nf].reshape(-1, 3)
+            dx = np.zeros((n, 3))
+            dx[free] = dx_free
+            de = step[nf:] / L if ncell else None
+            s_old, cell_old, nl_old = sysm.s.copy(), sysm.cell.copy(), sysm.nl
+            sysm.move(dx, de)
+            sysm.maybe_rebuild()
+            ev_new = sysm.evaluate()
+            g_new = _gradient(sysm, ev_new, free, L)
+            m_new = float(g_new @ g_new)
+            if np.isfinite(m_new) and m_new < merit:
+                accepted = True
+                ev = ev_new
+                mu = mu / 10.0 if mu > 1e-8 else 0.0
+                break
+            sysm.s, sysm.cell = s_old, cell_old
+            if sysm.nl is not nl_old:
+                sysm.nl = nl_old
+            mu = max(10.0 * mu, 1e-8)
+        steps += 1
+        res, _ = sysm.residual(ev)
+        record(it0 + steps, "newton", res, ev)
+        if not accepted:
+            return False, steps, ev
+        if res <= force_tol and sysm.pressure_residual(ev) <= pressure_tol:
+            return True, steps, ev
+    return False, steps, ev

@@ -103,9 +103,11 @@ def test_derivative_at_zero_pressure_is_infinite():
 
 
 def test_chunked_evaluation_matches_pointwise():
-    p = np.logspace(3, 7, 70_001)   # more than one evaluation block
+    from emt.law import _CHUNK   # evaluation block length
+
+    p = np.logspace(3, 7, 2 * _CHUNK + 7)   # more than two evaluation blocks
     m, d = TRUE(p), TRUE.derivative(p)
-    for i in (0, 65_535, 65_536, 70_000):
+    for i in (0, _CHUNK - 1, _CHUNK, 2 * _CHUNK + 6):
         assert m.bulk[i] == TRUE(p[i]).bulk and d.shear[i] == TRUE.derivative(p[i]).shear
 
 

@@ -14,6 +14,8 @@ RECOVERY_RTOL = 1e-8
 #: round-off ~ eps / 1e-5 ~ 2e-11; 1e-7 is a wide margin.
 FD_RTOL = 1e-7
 FD_STEP = 1e-5
+#: Same closed form evaluated along another path (or a constant recovered by a weighted mean): round-off.
+ROUNDOFF_RTOL = 1e-12
 #: 1 % Gaussian noise on K and G: the rms relative residual of the fit must be of the noise level.
 NOISE = 0.01
 SEED = 7
@@ -66,14 +68,14 @@ def test_uncalibrated_law_is_hertz_mindlin_emt():
     law = ElasticLaw.hertz_mindlin(GLASS)
     p, phi, z = np.array([1e4, 1e6]), np.array([0.6, 0.64]), np.array([6.0, 8.0])
     a, b = law(p, phi, z), emt.hertz_mindlin_moduli(GLASS, p, phi, z)
-    np.testing.assert_allclose(a.bulk, b.bulk, rtol=1e-12)   # round-off: same closed form, other path
-    np.testing.assert_allclose(a.shear, b.shear, rtol=1e-12)
+    np.testing.assert_allclose(a.bulk, b.bulk, rtol=ROUNDOFF_RTOL)
+    np.testing.assert_allclose(a.shear, b.shear, rtol=ROUNDOFF_RTOL)
 
 
 def test_law_at_fixed_structure_doubles_with_eightfold_pressure():
     a = TRUE(1e5, solid_fraction=0.63, coordination=7.0)
     b = TRUE(8e5, solid_fraction=0.63, coordination=7.0)
-    assert (b.bulk, b.shear) == pytest.approx((2 * a.bulk, 2 * a.shear), rel=1e-12)   # round-off
+    assert (b.bulk, b.shear) == pytest.approx((2 * a.bulk, 2 * a.shear), rel=ROUNDOFF_RTOL)
 
 
 def test_state_relations_fill_missing_inputs():
@@ -175,7 +177,7 @@ def test_fit_with_constant_coordination_gives_constant_z():
     # the pipeline holds Z at its mean when the z_evolution effect is off
     p, phi, z, k, g = _synthetic()
     law = ElasticLaw.fit(p, phi, np.full_like(z, 6.4), k, g)
-    np.testing.assert_allclose(law.coordination(p), 6.4, rtol=1e-12)   # round-off of the constant fit
+    np.testing.assert_allclose(law.coordination(p), 6.4, rtol=ROUNDOFF_RTOL)
     assert law.coordination_exponent == 0.0 and len(law.shear_coefficients) == 1
 
 

@@ -14,6 +14,8 @@ ROUNDOFF_RTOL = 1e-12
 RANDOM_NORMALS = 200_000
 SAMPLING_RTOL = 5.0 / np.sqrt(RANDOM_NORMALS)
 SEED = 20261214
+#: Hand-worked values below carry 7 significant digits; a difference such as the fcc C12 keeps about 5-6.
+HAND_RTOL = 1e-5
 
 
 def _lattice_contacts(kind, grain, pressure, diameter):
@@ -131,7 +133,7 @@ def test_reuss_shear_of_floppy_lattice_is_zero():
 def test_wave_speeds_s4_eq11_by_hand():
     # V_P = sqrt((5e9 + 4e9) / 2000) = 2121.320 m/s, V_S = sqrt(3e9 / 2000) = 1224.745 m/s
     vp, vs = emt.wave_speeds(Moduli(5e9, 3e9), 2000.0)
-    assert (vp, vs) == pytest.approx((2121.320, 1224.745), rel=1e-6)   # 7 digits of hand arithmetic
+    assert (vp, vs) == pytest.approx((2121.320, 1224.745), rel=HAND_RTOL)
 
 
 def test_wave_speeds_reject_non_positive_density():
@@ -167,5 +169,4 @@ def test_fcc_lattice_glass_by_hand():
     # = 2.368334e9, C12 = (k_n - k_t)/(sqrt2 d) = 6.965659e7, C44 = (k_n + k_t)/(sqrt2 d) = 1.184166e9 [Pa]
     # (S4 eq. 27 on the 6 fcc contact directions).
     cf = emt.lattice_stiffness("fcc", GLASS, 1e6)
-    hand_rtol = 1e-5   # 7-digit hand arithmetic; C12 is a difference, so it keeps ~5 digits
-    assert (cf[0, 0], cf[0, 1], cf[3, 3]) == pytest.approx((2.368334e9, 6.965659e7, 1.184166e9), rel=hand_rtol)
+    assert (cf[0, 0], cf[0, 1], cf[3, 3]) == pytest.approx((2.368334e9, 6.965659e7, 1.184166e9), rel=HAND_RTOL)

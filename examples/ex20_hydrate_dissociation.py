@@ -17,7 +17,8 @@ from validation.hydrate import HydrateSpec, dissociation_study, format_rows
 
 
 def run(n: int = 300, saturations=(0.0, 0.1, 0.2, 0.3, 0.4), effective_pressure: float = 1e6,
-        pore_pressure_rise: float = 5e5, seed: int = 1, force_tol: float = 1e-8):
+        pore_pressure_rise: float = 5e5, seed: int = 1, force_tol: float = 1e-8, protocol: str = "frictionless",
+        solid_fraction: float = 0.64):
     """The dissociation study of this example (returns ``validation.hydrate.DissociationStudyResult``).
 
     Parameters
@@ -34,9 +35,13 @@ def run(n: int = 300, saturations=(0.0, 0.1, 0.2, 0.3, 0.4), effective_pressure:
         Pack seed.
     force_tol : float
         Relaxation tolerance [-].
+    protocol : {"frictionless", "frictional"}
+        Relaxation protocol (frictional: Coulomb coefficient 0.3, a looser frame).
+    solid_fraction : float
+        Nominal total solid fraction used to size the hydrate share [-] (about 0.57 for frictional packs).
     """
     spec = HydrateSpec(n=n, effective_pressure=effective_pressure, pore_pressure_rise=pore_pressure_rise, seed=seed,
-                       force_tol=force_tol)
+                       force_tol=force_tol, protocol=protocol, solid_fraction=solid_fraction)
     return dissociation_study(tuple(saturations), spec)
 
 
@@ -45,8 +50,10 @@ def main(argv=None) -> None:
     ap.add_argument("--n", type=int, default=300)
     ap.add_argument("--saturations", type=float, nargs="+", default=[0.0, 0.1, 0.2, 0.3, 0.4])
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--protocol", choices=("frictionless", "frictional"), default="frictionless")
+    ap.add_argument("--solid-fraction", type=float, default=0.64)
     args = ap.parse_args(argv)
-    res = run(args.n, args.saturations, seed=args.seed)
+    res = run(args.n, args.saturations, seed=args.seed, protocol=args.protocol, solid_fraction=args.solid_fraction)
     print(format_rows(res))
     print(f"converged: {res.converged}; wall time {res.wall_time:.1f} s (machine shared)")
 

@@ -60,11 +60,13 @@ __all__ = [
 SEDIMENT = 0
 #: Material index of the hydrate grains.
 HYDRATE = 1
+#: Rattler rule for frictional packs: a grain with fewer contacts than this carries no load [-].
+FRICTIONAL_MIN_CONTACTS = 2
 #: Default S_h sweep of the study [-] (issue 7: 0 to 0.4).
 STUDY_SATURATIONS = (0.0, 0.1, 0.2, 0.3, 0.4)
 #: Column names of :attr:`DissociationStudyResult.rows`.
 ROW_HEADER = ("hydrate_saturation_target", "hydrate_saturation", "stage", "effective_pressure_pa",
-              "solid_fraction", "coordination", "bulk_pa", "shear_pa", "bulk_hertz_mindlin_pa",
+              "solid_fraction", "frame_solid_fraction", "coordination", "bulk_pa", "shear_pa", "bulk_hertz_mindlin_pa",
               "shear_hertz_mindlin_pa", "bulk_walton_smooth_pa", "shear_walton_smooth_pa", "converged")
 
 
@@ -300,7 +302,9 @@ class PackStage:
     hydrate_saturation : float
         Measured S_h [-] (0 after dissociation).
     coordination : float
-        Mechanical coordination Z, rattlers removed (``pack.contact_network``) [-].
+        Mechanical coordination Z, rattlers removed [-]: ``pack.contact_network`` (grains with < 4
+        contacts removed iteratively) for frictionless packs; for frictional packs the same iterative
+        removal with < 2 contacts (:data:`FRICTIONAL_MIN_CONTACTS`).
     rattler_fraction : float
         [-].
     bulk, shear : float
@@ -356,18 +360,27 @@ def relax_stage(state, pressure: float, label: str, spec: HydrateSpec) -> PackSt
     st = res.state
     net = pack.contact_network(st)
     m = pack_moduli(st, method="linear-response", tangential=spec.tangential)
-    alive = ~(np.asarray(net.rattlers)[net.i] | np.asarray(net.rattlers)[net.j])
+    if spec.protocol == "frictional":
+        # frictional packs are stable with fewer contacts: pack.contact_network's 4-contact rattler rule
+        # strips them entirely, so Z uses the 2-contact rule that pack.moduli applies with tangential springs
+        from pack.network import rattlers as find_rattlers
+
+        ratt, alive = find_rattlers(st.n, net.i, net.j, min_contacts=FRICTIONAL_MIN_CONTACTS)
+        z = 2.0 * float(np.count_nonzero(alive)) / max(1, int(np.count_nonzero(~ratt)))
+        rattler_fraction = float(np.mean(ratt))
+    else:
+        alive = ~(np.asarray(net.rattlers)[net.i] | np.asarray(net.rattlers)[net.j])
+        z, rattler_fraction = float(net.coordination), float(net.rattler_fraction)
     grain = contact_averaged_grain(st, net.i[alive], net.j[alive])
     vol = 4.0 / 3.0 * np.pi * np.asarray(st.radii) ** 3
     phi = float(np.sum(vol) / st.volume)
     phi_f = float(np.sum(vol[st.material != HYDRATE]) / st.volume)
-    z = float(net.coordination)
     hm = emt.hertz_mindlin_moduli(grain, res.pressure, phi, z)
     walton = emt.walton_moduli(grain, res.pressure, phi, z, variant="smooth")
     return PackStage(
         label=label, effective_pressure=float(pressure), pressure=float(res.pressure), solid_fraction=phi,
         frame_solid_fraction=phi_f, hydrate_saturation=measured_hydrate_saturation(st), coordination=z,
-        rattler_fraction=float(net.rattler_fraction), bulk=float(m.bulk), shear=float(m.shear),
+        rattler_fraction=rattler_fraction, bulk=float(m.bulk), shear=float(m.shear),
         emt_hertz_mindlin=hm, emt_walton_smooth=walton, grain=grain,
         n_sediment=int(np.count_nonzero(st.material != HYDRATE)), n_hydrate=int(np.count_nonzero(st.material == HYDRATE)),
         converged=bool(res.converged), residual=float(res.residual), iterations=int(res.iterations),
@@ -405,6 +418,14 @@ class DissociationResult:
     def shear_ratio(self) -> float:
         """G_after / G_before [-]."""
         return self.after.shear / self.before.shear
+
+    @property
+    def volumetric_strain(self) -> float:
+        """Compaction of the sediment frame on dissociation, 1 - V_after / V_before [-] (compression positive).
+
+        The sediment grain volume is unchanged, so V_after / V_before = phi_f,before / phi_f,after.
+        """
+        return 1.0 - self.before.frame_solid_fraction / self.after.frame_solid_fraction
 
 
 def dissociate_pack(spec: HydrateSpec | None = None, relaxed=None) -> DissociationResult:
@@ -461,7 +482,7 @@ def _rows(run: DissociationResult) -> list[tuple]:
     out = []
     for st in (run.before, run.after):
         out.append((float(run.spec.hydrate_saturation), st.hydrate_saturation, st.label, st.pressure,
-                    st.solid_fraction, st.coordination, st.bulk, st.shear, float(st.emt_hertz_mindlin.bulk),
+                    st.solid_fraction, st.frame_solid_fraction, st.coordination, st.bulk, st.shear, float(st.emt_hertz_mindlin.bulk),
                     float(st.emt_hertz_mindlin.shear), float(st.emt_walton_smooth.bulk),
                     float(st.emt_walton_smooth.shear), st.converged))
     return out
@@ -492,12 +513,16 @@ def dissociation_study(saturations=STUDY_SATURATIONS, spec: HydrateSpec | None =
 
 def format_rows(result: DissociationStudyResult) -> str:
     """The study table as fixed-width text (MPa for stresses and moduli)."""
-    lines = [f"{'S_h':>5} {'S_h,meas':>8} {'stage':>6} {'p[MPa]':>7} {'phi':>6} {'Z':>5} {'K[MPa]':>8} {'G[MPa]':>8} "
-             f"{'K_HM':>8} {'G_HM':>8} {'K_Wsm':>8} {'G_Wsm':>8} conv"]
+    lines = [f"{'S_h':>5} {'S_h,meas':>8} {'stage':>6} {'p[MPa]':>7} {'phi':>6} {'phi_f':>6} {'Z':>5} {'K[MPa]':>8} "
+             f"{'G[MPa]':>8} {'K_HM':>8} {'G_HM':>8} {'K_Wsm':>8} {'G_Wsm':>8} conv"]
     for r in result.rows:
-        lines.append(f"{r[0]:5.2f} {r[1]:8.3f} {r[2]:>6} {r[3] / 1e6:7.3f} {r[4]:6.4f} {r[5]:5.2f} {r[6] / 1e6:8.1f} "
+        lines.append(f"{r[0]:5.2f} {r[1]:8.3f} {r[2]:>6} {r[3] / 1e6:7.3f} {r[4]:6.4f} {r[5]:6.4f} {r[6]:5.2f} "
                      f"{r[7] / 1e6:8.1f} {r[8] / 1e6:8.1f} {r[9] / 1e6:8.1f} {r[10] / 1e6:8.1f} {r[11] / 1e6:8.1f} "
-                     f"{r[12]}")
+                     f"{r[12] / 1e6:8.1f} {r[13]}")
+    for run in result.runs:
+        lines.append(f"S_h = {run.spec.hydrate_saturation:.2f}: frame volumetric strain on dissociation "
+                     f"{run.volumetric_strain:.4f}, K_after/K_before {run.bulk_ratio:.3f}, "
+                     f"G_after/G_before {run.shear_ratio:.3f}")
     return "\n".join(lines)
 
 

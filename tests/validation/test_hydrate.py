@@ -142,6 +142,19 @@ def test_pack_moduli_below_affine_hertz_mindlin(run):
         assert st.bulk < st.emt_hertz_mindlin.bulk and st.shear < st.emt_hertz_mindlin.shear
 
 
+def test_frame_compacts_when_hydrate_disappears(run):
+    # the quartz frame loses 30 % of the pore volume's load-bearing grains: it must compact on re-relaxation
+    assert run.volumetric_strain > 0 and run.after.frame_solid_fraction > run.before.frame_solid_fraction
+
+
+def test_frictional_stage_has_load_bearing_contacts():
+    # frictional packs hold with fewer than 4 contacts per grain; Z uses the 2-contact rattler rule
+    spec = h.HydrateSpec(n=60, hydrate_saturation=0.2, seed=SEED, force_tol=FORCE_TOL, protocol="frictional",
+                         solid_fraction=0.57)
+    st = h.relax_stage(h.hydrate_pack(spec), spec.effective_pressure, "before", spec)
+    assert st.converged and st.coordination > h.FRICTIONAL_MIN_CONTACTS and st.rattler_fraction < 1
+
+
 def test_study_rows_have_before_and_after(run):
     rows = h._rows(run)
     assert [r[2] for r in rows] == ["before", "after"] and len(rows[0]) == len(h.ROW_HEADER)

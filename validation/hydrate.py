@@ -235,8 +235,14 @@ def measured_hydrate_saturation(state) -> float:
 
 
 def remove_hydrate(state):
-    """The sediment frame left when every hydrate grain (material 1) disappears (dissociation)."""
+    """The sediment frame left when every hydrate grain (material 1) disappears (dissociation).
+
+    Protocol history (``state.extra``, e.g. tangential springs keyed by contact) is dropped because grain
+    indices change; a pack without hydrate is returned unchanged, history included (zero-strength effect).
+    """
     keep = np.asarray(state.material) != HYDRATE
+    if keep.all():
+        return state
     return dataclasses.replace(state, positions=np.asarray(state.positions)[keep], radii=np.asarray(state.radii)[keep],
                                material=np.zeros(int(keep.sum()), dtype=np.int64), grains=(state.grains[SEDIMENT],),
                                rotations=None if state.rotations is None else np.asarray(state.rotations)[keep],

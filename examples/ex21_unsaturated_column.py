@@ -46,6 +46,16 @@ def summary(profile, loop, spec: UnsaturatedSpec | None = None) -> dict:
     }
 
 
+def law_profile(spec: UnsaturatedSpec | None = None):
+    """The same column with G from a calibrated-law object instead of S4 eq. 40: the uncalibrated
+    Hertz–Mindlin ``emt.ElasticLaw`` of quartz (Z(p) of S4 eq. 34), nominal range 1 kPa - 100 MPa."""
+    import emt
+
+    spec = spec or UnsaturatedSpec()
+    law = emt.ElasticLaw.hertz_mindlin(spec.grain, solid_fraction_offset=spec.solid_fraction, pressure_range=(1e3, 1e8))
+    return unsaturated_profile(spec, law=law)
+
+
 def main() -> None:
     spec = UnsaturatedSpec()
     profile, loop = run(spec)
@@ -60,6 +70,11 @@ def main() -> None:
               f"{loop.shear_modulus['wetting'][i] / 1e6:6.2f} {loop.shear_modulus_bishop['drying'][i] / 1e6:20.2f} "
               f"{loop.shear_modulus_bishop['wetting'][i] / 1e6:6.2f}")
     print(summary(profile, loop, spec))
+    lp = law_profile(spec)
+    gain = lp.s_speed["wetting"] - lp.s_speed["drying"]
+    k = int(gain.argmax())
+    print(f"with emt.ElasticLaw.hertz_mindlin: V_S {lp.s_speed['drying'].min():.1f}-{lp.s_speed['drying'].max():.1f} m/s "
+          f"(drying); largest wetting gain {gain[k]:.1f} m/s at z = {lp.depth[k]:.2f} m")
 
 
 if __name__ == "__main__":

@@ -26,3 +26,9 @@ def test_example_21_bishop_never_gives_stiffer_wetting():
     ex = _load()
     profile, loop = ex.run()
     assert not ex.summary(profile, loop)["bishop_wetting_ever_stiffer"]
+
+
+def test_example_21_law_variant_also_stiffer_on_wetting():
+    ex = _load()
+    lp = ex.law_profile()
+    assert (lp.s_speed["wetting"] > lp.s_speed["drying"]).any()

@@ -24,12 +24,14 @@ exactly the nominal one and n_h is rounded).
 
 Dissociation protocol (:func:`dissociate_pack`)
 -----------------------------------------------
-1. ``before``: a loose random pack of n + n_h grains is compressed (frictionless, ``pack.compress``) to
-   the effective pressure p'; contact network (``pack.contact_network``) and moduli
+1. ``before``: a loose random pack of n + n_h grains is compressed (``pack.compress``, frictionless by
+   default; ``protocol="frictional"`` for Coulomb friction, which keeps a looser pack, nominal phi about
+   0.57) to the effective pressure p'; contact network (``pack.contact_network``) and moduli
    (``pack.moduli``, linear response, Mindlin tangential springs) are measured.
 2. ``after``: the hydrate grains are removed from the relaxed configuration, the pore pressure is raised
    by ``pore_pressure_rise`` (the effective pressure falls to p' - Delta u), and the quartz frame is
-   re-relaxed from there and measured again.
+   re-relaxed from there and measured again. The frame's compaction 1 - phi_f,before/phi_f,after is
+   reported (:attr:`DissociationResult.volumetric_strain`).
 
 Each stage is compared with EMT at the stage's own p', solid fraction and mechanical Z:
 ``emt.hertz_mindlin_moduli`` (no slip, the counterpart of the tangential springs) and
@@ -50,8 +52,8 @@ import emt
 from emt import Grain
 
 __all__ = [
-    "HydrateSpec", "PackStage", "hydrate_volume_share", "format_rows", "DissociationResult", "DissociationStudyResult", "hydrate_grain_count",
-    "hydrate_pack", "measured_hydrate_saturation", "remove_hydrate", "contact_averaged_grain", "relax_stage",
+    "HydrateSpec", "PackStage", "DissociationResult", "DissociationStudyResult", "hydrate_volume_share",
+    "hydrate_grain_count", "format_rows", "hydrate_pack", "measured_hydrate_saturation", "remove_hydrate", "contact_averaged_grain", "relax_stage",
     "dissociate_pack", "dissociation_study", "STUDY_SATURATIONS", "ROW_HEADER", "HydrateLawTableResult",
     "hydrate_law_table",
 ]

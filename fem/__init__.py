@@ -11,10 +11,10 @@ from fem.geostatic import GeostaticResult, QuadratureFields, geostatic
 __all__ = ["PowerLaw", "ConstantLaw", "PoreFluid", "bulk_from_shear",
            "Column", "STANDARD_GRAVITY", "WATER_DENSITY", "geostatic", "GeostaticResult", "QuadratureFields"]
 from fem.modes import ModesResult, dynamic_operators, modes
-from fem.waves import PICK_RULE, Ricker, WaveResult, propagate, travel_time_integral
+from fem.waves import CFL_SAFETY, PICK_RULE, Ricker, WaveResult, propagate, stable_time_step, travel_time_integral
 
 __all__ += ["modes", "ModesResult", "dynamic_operators", "Ricker", "propagate", "WaveResult", "PICK_RULE",
-            "travel_time_integral"]
+            "travel_time_integral", "stable_time_step", "CFL_SAFETY"]
 from fem.output import CELL_FIELDS, column_mesh, export_vtu, export_xdmf, render_png, renderer_available
 
 __all__ += ["CELL_FIELDS", "column_mesh", "export_vtu", "export_xdmf", "render_png", "renderer_available"]

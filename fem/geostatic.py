@@ -45,10 +45,9 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.sparse.linalg as spla
 from skfem import BilinearForm, LinearForm
 
-from fem.column import STANDARD_GRAVITY, Column, Discretization
+from fem.column import STANDARD_GRAVITY, Column, Discretization, factorize
 import emt
 
 __all__ = ["geostatic", "GeostaticResult", "QuadratureFields", "tangent_moduli", "evaluate_law"]
@@ -132,6 +131,9 @@ class GeostaticResult:
         Final relative residual [-].
     iterations : int
         Total Newton iterations.
+    factorizations : int
+        Sparse LU factorisations of the tangent (the other corrections are solved by GMRES preconditioned
+        with the last factorisation, to ``LINEAR_TOLERANCE``).
     wall_time : float
         [s].
     depth : ndarray  [m]
@@ -152,6 +154,7 @@ class GeostaticResult:
     newton_residuals: tuple
     residual: float
     iterations: int
+    factorizations: int
     wall_time: float
     depth: np.ndarray
     mean_stress: np.ndarray
@@ -290,6 +293,31 @@ def _external_force(col: Column, disc: Discretization, body) -> np.ndarray:
     return f
 
 
+#: Relative residual ||A x - b|| / ||b|| accepted for each Newton correction solved by GMRES (inexact
+#: Newton with forcing term 1e-10: the added residual 1e-10 ||R_k|| is below C ||R_k||^2 until ||R_k|| is
+#: near the Newton tolerance, so convergence stays quadratic). A direct LU solve of these matrices itself
+#: reaches only about 1e-13 (conditioning).
+LINEAR_TOLERANCE = 1e-10
+#: Inner GMRES iterations allowed with a stale LU factorisation before the tangent is refactorised.
+STALE_LU_ITERATIONS = 6
+
+
+def _linear_solve(A, rhs, lu):
+    """Solve A x = rhs exactly (to LINEAR_TOLERANCE): GMRES preconditioned by the previous tangent's LU,
+    refactorising when that is not good enough any more. Returns (x, lu, refactored)."""
+    import scipy.sparse.linalg as spla
+
+    if lu is not None:
+        M = spla.LinearOperator(A.shape, matvec=lu.solve, dtype=float)
+        x, _ = spla.gmres(A, rhs, M=M, rtol=1e-3 * LINEAR_TOLERANCE, atol=0.0, restart=STALE_LU_ITERATIONS,
+                          maxiter=1)
+        if np.linalg.norm(A @ x - rhs) <= LINEAR_TOLERANCE * np.linalg.norm(rhs):
+            return x, lu, 0
+    lu = factorize(A)
+    x = lu.solve(rhs)
+    return x, lu, 1
+
+
 def tangent_moduli(col: Column, mean_stress: np.ndarray, depth: np.ndarray):
     """Small-strain moduli at a geostatic state: (K_drained, G, K_dynamic) [Pa].
 
@@ -359,14 +387,18 @@ def geostatic(col: Column, load_steps: int = 4, tolerance: float = 1e-10, max_it
     du_prev = np.zeros(basis.N)
     p_min = col.min_confining_stress
     history = []
+    lu = None
+    factorizations = 0
     total_iter = 0
     converged = True
     rel = np.inf
 
+    op = disc.operator
+
     def state_at(u_trial, u_start, stress_n, p_n, lam):
-        de = disc.strain3(basis.interpolate(u_trial - u_start).grad)
+        de = op.strain(u_trial - u_start)
         out = _local_update(col.law, p_min, stress_n, p_n, de)
-        r = T.T @ (internal.assemble(basis, S=out[0]) - lam * f_ext)
+        r = T.T @ (op.internal_force(out[0]) - lam * f_ext)
         return out, r
 
     for step in range(1, int(load_steps) + 1):
@@ -379,8 +411,10 @@ def geostatic(col: Column, load_steps: int = 4, tolerance: float = 1e-10, max_it
         it = 0
         while hist[-1] > tolerance and it < max_iterations:
             _, _, k, g, b, A = out
-            Kt = T.T @ tangent.assemble(basis, K=k, G=g, b=b, A=A) @ T
-            delta = T @ spla.spsolve(Kt.tocsc(), -r)
+            Kt = (T.T @ op.stiffness(k, g, b, A) @ T).tocsr()
+            delta, lu, refactored = _linear_solve(Kt, -r, lu)
+            factorizations += refactored
+            delta = T @ delta
             alpha = 1.0
             for _ in range(line_search + 1):
                 out_t, r_t = state_at(u + alpha * delta, u_start, stress_n, p_n, lam)
@@ -414,7 +448,7 @@ def geostatic(col: Column, load_steps: int = 4, tolerance: float = 1e-10, max_it
 
     return GeostaticResult(
         column=col, converged=converged, newton_residuals=tuple(history), residual=float(rel),
-        iterations=total_iter, wall_time=time.perf_counter() - t0,
+        iterations=total_iter, factorizations=factorizations, wall_time=time.perf_counter() - t0,
         depth=z[order], mean_stress=prof(p), vertical_stress=prof(-stress[vc, vc]),
         horizontal_stress=prof(-stress[0, 0]), pore_pressure=prof(pore), bulk=prof(k), shear=prof(g),
         shear_speed=np.sqrt(prof(g) / col.density), p_speed=np.sqrt((prof(kd) + 4.0 * prof(g) / 3.0) / col.density),

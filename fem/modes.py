@@ -20,7 +20,8 @@ import numpy as np
 import scipy.sparse.linalg as spla
 from skfem import BilinearForm
 
-from fem.geostatic import GeostaticResult, _ddot, _trace
+from fem.column import factorize
+from fem.geostatic import GeostaticResult
 
 __all__ = ["modes", "ModesResult", "dynamic_operators"]
 
@@ -28,20 +29,13 @@ __all__ = ["modes", "ModesResult", "dynamic_operators"]
 def dynamic_operators(s: GeostaticResult):
     """Assemble the small-strain stiffness K [N/m] and consistent mass M [kg] (full dofs) at state ``s``."""
     disc = s.column.discretization
-    eps = disc.test_strain
-
-    @BilinearForm
-    def stiffness(u, v, w):
-        eu, ev = eps(u), eps(v)
-        tu, tv = _trace(eu), _trace(ev)
-        return w["K"] * tu * tv + 2.0 * w["G"] * (_ddot(eu, ev) - tu * tv / 3.0)
 
     @BilinearForm
     def mass(u, v, w):
         return w["rho"] * np.sum(u * v, axis=0)
 
     f = s.fields
-    K = stiffness.assemble(disc.basis, K=f.bulk_dynamic, G=f.shear)
+    K = disc.operator.stiffness(f.bulk_dynamic, f.shear)
     M = mass.assemble(disc.basis, rho=f.density * np.ones_like(f.shear))
     return K.tocsr(), M.tocsr()
 
@@ -106,7 +100,9 @@ def modes(s: GeostaticResult, k: int = 5) -> ModesResult:
     K, M = dynamic_operators(s)
     Kr = (T.T @ K @ T).tocsc()
     Mr = (T.T @ M @ T).tocsc()
-    lam, vec = spla.eigsh(Kr, k=int(k), M=Mr, sigma=0.0, which="LM")
+    lu = factorize(Kr)
+    OPinv = spla.LinearOperator(Kr.shape, matvec=lu.solve, dtype=float)
+    lam, vec = spla.eigsh(Kr, k=int(k), M=Mr, sigma=0.0, which="LM", OPinv=OPinv)
     order = np.argsort(lam)
     lam, vec = lam[order], vec[:, order]
     shapes = (T @ vec).T

@@ -32,10 +32,11 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from skfem import BilinearForm, LinearForm
 
+from fem.column import factorize
 from fem.geostatic import GeostaticResult
 from fem.modes import dynamic_operators
 
-__all__ = ["Ricker", "propagate", "WaveResult", "PICK_RULE", "travel_time_integral"]
+__all__ = ["Ricker", "propagate", "WaveResult", "PICK_RULE", "travel_time_integral", "stable_time_step", "CFL_SAFETY"]
 
 PICK_RULE = ("time of the maximum of the receiver particle velocity along the source direction "
              "(parabolic refinement) minus the Ricker peak time t0")
@@ -93,7 +94,8 @@ class WaveResult:
     times : ndarray (n_t,)  sample times of the traces [s]
     traces : ndarray (n_r, n_t)  particle velocity along the source direction [m/s]
     receiver_depths : ndarray (n_r,)  depths of the receiver nodes actually used [m]
-    arrival_times : ndarray (n_r,)  picked travel times from the surface [s] (``pick_rule``)
+    arrival_times : ndarray (n_r,)  picked travel times from the surface [s] (``pick_rule``); nan where
+        the velocity maximum is at an end of the trace (not picked, see ``picked``)
     predicted_times : ndarray (n_r,)  integral of dz/V from the surface [s]
     pick_rule : str
     kind : str  "S" or "P"
@@ -122,6 +124,11 @@ class WaveResult:
     snapshot_times: np.ndarray
     snapshots: np.ndarray
     wall_time: float
+
+    @property
+    def picked(self) -> np.ndarray:
+        """Which receivers have a picked arrival."""
+        return np.isfinite(self.arrival_times)
 
     @property
     def relative_errors(self) -> np.ndarray:
@@ -255,10 +262,7 @@ def propagate(s: GeostaticResult, source: Ricker, receivers, duration: float, dt
     if scheme == "central":
         ml = np.asarray(T.T @ np.asarray(M.sum(axis=1)).ravel())
         cl = np.asarray(T.T @ np.asarray(C.sum(axis=1)).ravel())
-        dinv = 1.0 / np.sqrt(ml)
-        A = sp.diags(dinv) @ Kr @ sp.diags(dinv)
-        lam_max = float(spla.eigsh(A, k=1, which="LA", tol=1e-6, return_eigenvectors=False)[0])
-        stable_dt = 2.0 / np.sqrt(lam_max)
+        stable_dt = _stable_dt(Kr, ml)
         if dt is None:
             dt = CFL_SAFETY * stable_dt
         elif dt >= stable_dt:
@@ -291,10 +295,10 @@ def propagate(s: GeostaticResult, source: Ricker, receivers, duration: float, dt
     else:
         Mr = (T.T @ M @ T).tocsc()
         Cr = (T.T @ C @ T).tocsc()
-        lu = spla.splu((Kr + (4.0 / dt**2) * Mr + (2.0 / dt) * Cr).tocsc())
+        lu = factorize(Kr + (4.0 / dt**2) * Mr + (2.0 / dt) * Cr)
         u = np.zeros(n)
         v = np.zeros(n)
-        a = spla.splu(Mr).solve(source(0.0) * fr)
+        a = factorize(Mr).solve(source(0.0) * fr)
         times = (np.arange(steps) + 1.0) * dt
         for k in range(steps):
             t1 = (k + 1) * dt
@@ -317,11 +321,34 @@ def propagate(s: GeostaticResult, source: Ricker, receivers, duration: float, dt
                       wall_time=time.perf_counter() - t_start)
 
 
+def _stable_dt(Kr, lumped_mass) -> float:
+    dinv = 1.0 / np.sqrt(lumped_mass)
+    A = sp.diags(dinv) @ Kr @ sp.diags(dinv)
+    lam_max = float(spla.eigsh(A, k=1, which="LA", tol=1e-5, ncv=min(32, A.shape[0] - 1),
+                               return_eigenvectors=False)[0])
+    return 2.0 / np.sqrt(lam_max)
+
+
+def stable_time_step(s: GeostaticResult, absorbing_base: bool = True) -> float:
+    """Explicit (central-difference, lumped-mass) stability limit dt_crit = 2 / omega_max [s].
+
+    .. math:: \\omega_\\max^2 = \\lambda_\\max(\\mathbf M_L^{-1}\\mathbf K)
+
+    (Lanczos estimate, from below: ``propagate`` uses ``CFL_SAFETY`` times it.)
+    """
+    disc = s.column.discretization
+    T = disc.reduction_free_base if absorbing_base else disc.reduction_fixed_base
+    K, M = dynamic_operators(s)
+    ml = np.asarray(T.T @ np.asarray(M.sum(axis=1)).ravel())
+    return _stable_dt((T.T @ K @ T).tocsr(), ml)
+
+
 def _pick_peak(times: np.ndarray, trace: np.ndarray) -> float:
-    """Time of the maximum of ``trace`` refined by a parabola through its neighbours [s]."""
+    """Time of the maximum of ``trace`` refined by a parabola through its neighbours [s]; nan if the
+    maximum is at either end of the trace (pulse not (fully) arrived)."""
     j = int(np.argmax(trace))
     if j == 0 or j == trace.size - 1:
-        raise ValueError("the pulse peak lies at the end of the trace: increase duration [s]")
+        return float("nan")
     y0, y1, y2 = trace[j - 1], trace[j], trace[j + 1]
     denom = y0 - 2.0 * y1 + y2
     shift = 0.5 * (y0 - y2) / denom if denom != 0 else 0.0

@@ -18,3 +18,7 @@ __all__ += ["modes", "ModesResult", "dynamic_operators", "Ricker", "propagate", 
 from fem.output import CELL_FIELDS, column_mesh, export_vtu, export_xdmf, render_png, renderer_available
 
 __all__ += ["CELL_FIELDS", "column_mesh", "export_vtu", "export_xdmf", "render_png", "renderer_available"]
+from fem import exact
+from fem.study import AccuracyRow, AccuracyStudyResult, accuracy_study, hertzian_column
+
+__all__ += ["exact", "accuracy_study", "AccuracyRow", "AccuracyStudyResult", "hertzian_column"]

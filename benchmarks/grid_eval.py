@@ -1,7 +1,8 @@
 """Throughput of ``emtcal grid`` cell evaluation (validation.grid), printed as JSON.
 
 Evaluates 10^7 cells (default) with a calibrated law: in memory (dask threads, chunked) and streamed
-HDF5 -> HDF5 from disk. Prints one JSON object; never passes or fails on time.
+HDF5 -> HDF5 from disk. Prints one JSON object with wall and CPU (process, all threads) times; never
+passes or fails on time. On a shared machine the CPU time is the steadier figure.
 
     python benchmarks/grid_eval.py [--cells 10000000] [--chunk 1000000] [--no-hdf5]
 
@@ -45,10 +46,11 @@ def main() -> None:
     out = {"benchmark": "grid_eval", "cells": n, "chunk": args.chunk, "law": law_name,
            "cpu_count": os.cpu_count(), "python": platform.python_version(),
            "note": "machine shared with other jobs; timings are indicative"}
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = grid.evaluate_cells(law, total, pore, chunk=args.chunk)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     out["in_memory"] = {"wall_time_s": round(wall, 3), "cells_per_s": round(n / wall, 1),
+                        "cpu_time_s": round(cpu, 3), "cells_per_cpu_s": round(n / cpu, 1),
                         "flagged": res.flag_counts["flagged"]}
     if not args.no_hdf5:
         import h5py
@@ -61,8 +63,11 @@ def main() -> None:
             law_path = os.path.join(tmp, "law.json")
             with open(law_path, "w") as fh:
                 fh.write(law.to_json())
+            c0 = time.process_time()
             r = grid.run_grid(law_path, src, os.path.join(tmp, "out.h5"), chunk=args.chunk)
+            cpu = time.process_time() - c0
             out["hdf5_stream"] = {"wall_time_s": round(r.wall_time, 3), "cells_per_s": round(r.cells_per_second, 1),
+                                  "cpu_time_s": round(cpu, 3), "cells_per_cpu_s": round(n / cpu, 1),
                                   "flagged": r.flag_counts["flagged"]}
     print(json.dumps(out))
 

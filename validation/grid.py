@@ -339,14 +339,17 @@ def _lazy_table(law, total, pore, sat=None, solid=None, dens=None, *, chunk=None
     import dask.array as da
 
     density_spec = density_spec or DensitySpec()
-    total_d = da.asarray(total)
-    n = total_d.shape[0]
+    n = int(np.shape(total)[0]) if np.ndim(total) == 1 else -1
+    if n < 0:
+        raise ValueError(f"total stress field has shape {np.shape(total)}; expected (n,)")
     chunk = int(chunk) if chunk else max(1, min(n, 1_000_000))
     if chunk < 1:
         raise ValueError(f"chunk = {chunk} is outside the allowed range [1, inf) cells")
 
     def as_d(x):
-        x = da.asarray(x)
+        if not isinstance(x, da.Array):
+            # name=False: a random graph key instead of hashing the whole field (costly for 10^7 cells)
+            x = da.from_array(np.asarray(x, dtype=float), chunks=chunk, name=False)
         if x.ndim != 1 or x.shape[0] != n:
             raise ValueError(f"cell field has shape {x.shape}; expected ({n},)")
         return x.rechunk(chunk)

@@ -22,3 +22,11 @@ from pack.frictional import (  # noqa: E402  (engineer B2: frictional protocol)
     frictional_forces,
 )
 from pack.cycles import CycleResult, cycle_pressures, load_unload  # noqa: E402  (B2: load-unload cycles)
+from pack.moduli import (  # noqa: E402  (engineer D: elastic moduli of relaxed packs)
+    ModuliResult,
+    PressureScalingResult,
+    SweepResult,
+    fixed_network_scaling,
+    moduli,
+    strain_sweep,
+)

@@ -1,0 +1,602 @@
+"""Elastic moduli of a relaxed pack: linear response (reference) and strain probe (S4 Sec. 5.2).
+
+Two methods, one contact model (pack.stiffness):
+
+``linear-response``
+    Assemble H and the affine forces F of the six unit strains (pack.stiffness), solve H X = F once
+    (sparse LU, six right-hand sides) and take
+
+    .. math:: C = C_{\\mathrm{affine}} - \\frac{1}{V} F^T H^{+} F .
+
+    Without the geometric term this is the stiffness of the spring network (normal + Mindlin
+    tangential springs) — the quantity S4 eq. 27 and ``emt.affine_stiffness`` describe. With
+    ``geometric_stiffness=True`` it is the exact tangent of the contact (Cauchy) stress of S4 eq. 22,
+    including the prestress: the transverse term -(f_n/|l|) P in H, F and C_affine plus the change of
+    volume and branch vectors under strain,
+
+    .. math:: \\dot\\sigma = C_E \\dot\\epsilon - \\mathrm{tr}(\\dot\\epsilon)\\,\\sigma
+              + \\mathrm{sym}(\\sigma\\,\\dot\\epsilon)
+
+    (sigma tension positive; the non-affine f (x) du term vanishes in force equilibrium). That is what
+    a vanishing-amplitude strain probe measures; the two differ from the network stiffness by terms of
+    order p / C ~ overlap / diameter.
+
+``strain-probe``
+    Apply +-strain to the cell (positions mapped affinely), re-relax at fixed cell with Newton on the
+    nonlinear Hertz forces and linear tangential springs loaded by the probe increment
+    (pack.stiffness.relax_fixed_cell), take C e_k = (sigma(+) - sigma(-)) / (2 strain). With
+    ``friction`` the tangential springs slide at the Coulomb limit, so an amplitude sweep shows where
+    the response stops being elastic.
+
+Rattlers (grains with fewer than 4 contacts without tangential springs, fewer than 2 with them;
+iterative removal) are removed together with their contacts, the translation of one load-bearing grain
+is pinned (rigid translations), and exactly floppy spins are pinned; all of it is reported in
+``ModuliResult.removed``.
+
+Tension-positive stress and strain are used inside this module (C positive definite); the pack's
+pressure p = -tr(sigma)/3 is compression positive as everywhere else.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from emt import IsotropicAverageResult, isotropic_moduli
+from pack.state import Contacts, PackState
+from pack.stiffness import (
+    assemble_stiffness,
+    contact_network_springs,
+    fast_contacts,
+    find_rattlers,
+    prepare_probe,
+    relax_fixed_cell,
+    solve_nonaffine,
+    tensor_to_voigt_stress,
+    voigt_unit_strain,
+)
+
+__all__ = [
+    "isotropic_projection",
+    "RemovedDofs",
+    "ProbeRecord",
+    "ModuliResult",
+    "moduli",
+    "contact_stress",
+    "SweepRow",
+    "SweepResult",
+    "strain_sweep",
+    "PressureScalingResult",
+    "fixed_network_scaling",
+]
+
+#: Newton force tolerance of the strain probe when none is given: max residual force / mean normal force.
+#: 1e-10 keeps the probe's stress error (~ tol * p) far below a 1e-7 strain times the modulus.
+DEFAULT_FORCE_TOL = 1e-10
+
+
+def isotropic_projection(stiffness) -> IsotropicAverageResult:
+    """Voigt/Reuss/Hill isotropic moduli [Pa] of the symmetric part of a 6x6 Voigt stiffness [Pa].
+
+    Thin wrapper of ``emt.isotropic_moduli`` (Hill 1952; the one definition), applied to
+    (C + C^T)/2 because a strain probe's matrix is symmetric only to its numerical error.
+
+    >>> c = np.zeros((6, 6)); c[:3, :3] = 2e9; c[range(3), range(3)] = 6e9; c[range(3, 6), range(3, 6)] = 2e9
+    >>> p = isotropic_projection(c)      # lambda = 2 GPa, mu = 2 GPa: K = 10/3 GPa, G = 2 GPa
+    >>> print(f"{p.hill.bulk:.6e} {p.hill.shear:.6e}")
+    3.333333e+09 2.000000e+09
+    """
+    c = np.asarray(stiffness, dtype=float)
+    if c.shape != (6, 6):
+        raise ValueError(f"stiffness has shape {c.shape}; allowed: (6, 6)")
+    return isotropic_moduli(0.5 * (c + c.T))
+
+
+@dataclass(frozen=True)
+class RemovedDofs:
+    """What was removed or pinned to make H non-singular (said explicitly).
+
+    Attributes
+    ----------
+    rattlers : ndarray of int
+        Grains removed with all their dofs and contacts (iterative rule ``rule``).
+    rule : str
+        The rattler rule used.
+    pinned_grain : int
+        Grain whose translation was pinned (removes the 3 rigid translations).
+    spin_pins : int
+        Floppy spin directions pinned (grains whose contacts are all collinear).
+    removed_contacts : int
+        Contacts touching a rattler, removed.
+    regularization : float
+        Diagonal shift added if the reduced matrix was still singular (0 if none) [N/m].
+    """
+
+    rattlers: np.ndarray
+    rule: str
+    pinned_grain: int
+    spin_pins: int
+    removed_contacts: int
+    regularization: float
+
+    @property
+    def rattler_count(self) -> int:
+        return int(self.rattlers.size)
+
+
+@dataclass(frozen=True)
+class ProbeRecord:
+    """One strain probe (one Voigt component, one sign).
+
+    Attributes
+    ----------
+    component : int
+        Voigt index 0..5 (11, 22, 33, 23, 13, 12).
+    strain : float
+        Signed amplitude [-] (engineering shear for 3..5).
+    contacts_made, contacts_lost, sliding : int
+        Contact changes against the start state.
+    converged : bool
+    residual : float
+        Relative force residual [-].
+    iterations : int
+        Newton iterations.
+    """
+
+    component: int
+    strain: float
+    contacts_made: int
+    contacts_lost: int
+    sliding: int
+    converged: bool
+    residual: float
+    iterations: int
+
+
+@dataclass(frozen=True)
+class ModuliResult:
+    """Elastic moduli of a pack.
+
+    Attributes
+    ----------
+    stiffness : ndarray, shape (6, 6)
+        Voigt stiffness (11, 22, 33, 23, 13, 12; engineering shear) [Pa].
+    affine : ndarray, shape (6, 6)
+        Affine stiffness of the same contacts (S4 eq. 27) [Pa].
+    isotropic, affine_isotropic : emt.IsotropicAverageResult
+        Voigt/Reuss/Hill projections of ``stiffness`` and ``affine`` (``.voigt``, ``.reuss``, ``.hill``).
+    method : str
+        "linear-response" or "strain-probe".
+    tangential, geometric_stiffness : bool
+        Model switches.
+    removed : RemovedDofs
+        Rattlers and pins.
+    probes : tuple of ProbeRecord
+        Per-probe details (empty for linear response).
+    pressure : float
+        Mean contact stress of the input state, compression positive [Pa].
+    contacts : int
+        Load-bearing contacts used.
+    converged : bool
+        All solves converged.
+    residual : float
+        Worst relative residual of the solves [-].
+    iterations : int
+        Total solver iterations (1 per direct solve; Newton iterations summed for probes).
+    strain : float
+        Probe amplitude [-] (nan for linear response).
+    wall_time : float
+        [s].
+    """
+
+    stiffness: np.ndarray
+    affine: np.ndarray
+    isotropic: IsotropicAverageResult
+    affine_isotropic: IsotropicAverageResult
+    method: str
+    tangential: bool
+    geometric_stiffness: bool
+    removed: RemovedDofs
+    probes: tuple = field(default=())
+    pressure: float = float("nan")
+    contacts: int = 0
+    converged: bool = False
+    residual: float = float("nan")
+    iterations: int = 0
+    strain: float = float("nan")
+    wall_time: float = 0.0
+
+    @property
+    def bulk(self) -> float:
+        """Hill bulk modulus K [Pa]."""
+        return float(self.isotropic.hill.bulk)
+
+    @property
+    def shear(self) -> float:
+        """Hill shear modulus G [Pa]."""
+        return float(self.isotropic.hill.shear)
+
+    @property
+    def bulk_voigt(self) -> float:
+        """Voigt bulk modulus [Pa]."""
+        return float(self.isotropic.voigt.bulk)
+
+    @property
+    def shear_voigt(self) -> float:
+        """Voigt shear modulus [Pa]."""
+        return float(self.isotropic.voigt.shear)
+
+    @property
+    def bulk_reuss(self) -> float:
+        """Reuss bulk modulus [Pa]."""
+        return float(self.isotropic.reuss.bulk)
+
+    @property
+    def shear_reuss(self) -> float:
+        """Reuss shear modulus [Pa]."""
+        return float(self.isotropic.reuss.shear)
+
+    @property
+    def nonaffine_share_bulk(self) -> float:
+        """1 - K / K_affine (Hill) [-]."""
+        return 1.0 - self.bulk / float(self.affine_isotropic.hill.bulk)
+
+    @property
+    def nonaffine_share_shear(self) -> float:
+        """1 - G / G_affine (Hill) [-]."""
+        return 1.0 - self.shear / float(self.affine_isotropic.hill.shear)
+
+    @property
+    def nonaffine_share(self) -> float:
+        """||C_affine - C||_F / ||C_affine||_F: share of the affine stiffness removed by relaxation [-]."""
+        return float(np.linalg.norm(self.affine - self.stiffness) / np.linalg.norm(self.affine))
+
+    @property
+    def contacts_changed(self) -> int:
+        """Probes in which any contact was made, lost or sliding."""
+        return int(sum(1 for p in self.probes if p.contacts_made or p.contacts_lost or p.sliding))
+
+
+def contact_stress(state: PackState, network=None) -> np.ndarray:
+    """Contact stress sigma = -(1/V) sum f_n n (x) l of the normal forces, TENSION positive [Pa] (S4 eq. 22)."""
+    net = contact_network_springs(state, tangential=False) if network is None else network
+    fl = np.einsum("m,ma,mb->ab", net.normal_force, net.normal, net.branch)
+    return -0.5 * (fl + fl.T) / state.volume
+
+
+def _stress_correction(sigma: np.ndarray) -> np.ndarray:
+    """Voigt matrix of -tr(e) sigma + sym(sigma e) for the six unit strains [Pa] (Cauchy stress tangent)."""
+    out = np.zeros((6, 6))
+    for k in range(6):
+        e = voigt_unit_strain(k)
+        se = sigma @ e
+        out[:, k] = tensor_to_voigt_stress(-np.trace(e) * sigma + 0.5 * (se + se.T))
+    return out
+
+
+def _check_common(method: str, strain: float) -> None:
+    if method not in ("linear-response", "strain-probe"):
+        raise ValueError(f"method = {method!r}; allowed: 'linear-response', 'strain-probe'")
+    if not (np.isfinite(strain) and 0 < strain < 0.1):
+        raise ValueError(f"strain = {strain!r} is outside the allowed range (0, 0.1)")
+
+
+def moduli(state: PackState, method: str = "linear-response", tangential: bool = True,
+           geometric_stiffness: bool = False, strain: float = 1e-7, force_tol: float = DEFAULT_FORCE_TOL,
+           friction: float | None = None, max_iterations: int = 50, min_contacts: int | None = None,
+           fixed_contacts: bool = False, contacts: Contacts | None = None, solver: str = "auto") -> ModuliResult:
+    """Full 6x6 stiffness and isotropic moduli of a relaxed pack.
+
+    Parameters
+    ----------
+    state : PackState
+        A relaxed pack (forces balanced).
+    method : {"linear-response", "strain-probe"}
+        See the module docstring.
+    tangential : bool
+        Mindlin tangential springs and grain rotations (6 dof per grain) if True; normal springs and 3
+        dof per grain otherwise.
+    geometric_stiffness : bool
+        Linear response only: include the prestress terms (exact tangent of the contact stress). The
+        strain probe always contains them (it is nonlinear).
+    strain : float
+        Probe amplitude [-] in (0, 0.1) (engineering shear for shear components).
+    force_tol : float
+        Probe Newton tolerance: max residual force / mean normal force [-].
+    friction : float or None
+        Coulomb coefficient mu [-] for the probe's tangential springs; None: no sliding.
+    max_iterations : int
+        Newton iteration cap per probe.
+    min_contacts : int or None
+        Rattler threshold (default 4 without tangential springs, 2 with).
+    fixed_contacts : bool
+        Probe only: no contact may be made (only the start contacts interact).
+    contacts : pack.state.Contacts or None
+        Linear response only: the contacts to use (default: every touching pair of ``state``).
+    solver : {"auto", "direct", "cg"}
+        Linear solver (pack.stiffness.LinearSolver): sparse LU up to DIRECT_SOLVER_MAX_DOFS dofs, CG above.
+
+    Returns
+    -------
+    ModuliResult
+    """
+    _check_common(method, strain)
+    t0 = time.perf_counter()
+    if method == "strain-probe" and contacts is not None:
+        raise ValueError("contacts is only accepted by method='linear-response'")
+    contacts = fast_contacts(state) if contacts is None else contacts
+    net_all = contact_network_springs(state, contacts, tangential=tangential)
+    mc = (2 if tangential else 4) if min_contacts is None else min_contacts
+    rattler, keep = find_rattlers(state.n, net_all.i, net_all.j, mc)
+    net = net_all.subset(keep)
+    sigma0 = contact_stress(state, net)
+    pressure = float(-np.trace(sigma0) / 3.0)
+    dpg = 6 if tangential else 3
+    active = np.nonzero(~rattler)[0]
+    if active.size == 0:
+        raise ValueError("every grain is a rattler: the pack has no load-bearing network")
+    rule = f"iterative removal of grains with fewer than {mc} contacts"
+    system = assemble_stiffness(state.n, net, state.volume, rotations=tangential,
+                                geometric_stiffness=geometric_stiffness)
+    affine_e = system.affine
+    if method == "linear-response":
+        kept = (active[:, None] * dpg + np.arange(dpg)).ravel()[3:]
+        sol = solve_nonaffine(system, kept, solver=solver)
+        c = system.affine - sol.correction / state.volume
+        affine = affine_e
+        if geometric_stiffness:
+            corr = _stress_correction(sigma0)
+            c = c + corr
+            affine = affine_e + corr
+        removed = RemovedDofs(rattlers=np.nonzero(rattler)[0], rule=rule, pinned_grain=int(active[0]),
+                              spin_pins=sol.spin_pins, removed_contacts=int(np.sum(~keep)),
+                              regularization=sol.regularization)
+        return ModuliResult(stiffness=c, affine=affine, isotropic=isotropic_projection(c),
+                            affine_isotropic=isotropic_projection(affine), method=method, tangential=tangential,
+                            geometric_stiffness=geometric_stiffness, removed=removed, pressure=pressure,
+                            contacts=net.count, converged=sol.converged, residual=sol.residual, iterations=sol.iterations,
+                            wall_time=time.perf_counter() - t0)
+    # strain probe
+    d_mean = 2.0 * float(np.mean(state.radii))
+    margin = d_mean * (0.02 + 20.0 * strain)
+    pn = prepare_probe(state, tangential=tangential, margin=margin, min_contacts=mc, fixed_contacts=fixed_contacts)
+    c = np.zeros((6, 6))
+    records = []
+    lu = None
+    for k in range(6):
+        sig = []
+        for sgn in (1.0, -1.0):
+            res, lu = relax_fixed_cell(pn, sgn * strain * voigt_unit_strain(k), friction=friction,
+                                       force_tol=force_tol, max_iterations=max_iterations, lu=lu, solver=solver)
+            sig.append(tensor_to_voigt_stress(res.stress))
+            records.append(ProbeRecord(component=k, strain=sgn * strain, contacts_made=res.contacts_made,
+                                       contacts_lost=res.contacts_lost, sliding=res.sliding,
+                                       converged=res.converged, residual=res.residual, iterations=res.iterations))
+        c[:, k] = (sig[0] - sig[1]) / (2.0 * strain)
+    removed = RemovedDofs(rattlers=np.nonzero(pn.removed)[0], rule=rule, pinned_grain=int(active[0]), spin_pins=0,
+                          removed_contacts=int(np.sum(~keep)), regularization=0.0)
+    return ModuliResult(stiffness=c, affine=affine_e, isotropic=isotropic_projection(c),
+                        affine_isotropic=isotropic_projection(affine_e), method=method, tangential=tangential,
+                        geometric_stiffness=True, removed=removed, probes=tuple(records), pressure=pressure,
+                        contacts=net.count, converged=all(r.converged for r in records),
+                        residual=max(r.residual for r in records),
+                        iterations=sum(r.iterations for r in records), strain=strain,
+                        wall_time=time.perf_counter() - t0)
+
+
+# ----------------------------------------------------------------------------------------------------
+# Amplitude sweep of the strain probe
+# ----------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SweepRow:
+    """One amplitude of a strain-probe sweep.
+
+    Attributes
+    ----------
+    strain : float
+        Probe amplitude [-].
+    bulk, shear : float
+        Hill K and G from the probe [Pa].
+    contacts_made, contacts_lost, sliding : int
+        Summed over the 12 probes (6 components x 2 signs).
+    converged : bool
+    wall_time : float
+        [s].
+    """
+
+    strain: float
+    bulk: float
+    shear: float
+    contacts_made: int
+    contacts_lost: int
+    sliding: int
+    converged: bool
+    wall_time: float
+
+    @property
+    def contacts_changed(self) -> bool:
+        """Any contact made, lost or sliding in any of the probes."""
+        return bool(self.contacts_made or self.contacts_lost or self.sliding)
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """Strain-probe amplitude sweep.
+
+    Attributes
+    ----------
+    rows : tuple of SweepRow
+        One per amplitude, ascending.
+    first_change : float
+        Smallest amplitude at which a contact was made, lost or slid [-] (nan if none).
+    friction : float or None
+        Coulomb coefficient used [-].
+    wall_time : float
+        [s].
+    """
+
+    rows: tuple
+    first_change: float
+    friction: float | None
+    wall_time: float
+
+    @property
+    def strains(self) -> np.ndarray:
+        return np.array([r.strain for r in self.rows])
+
+    @property
+    def bulk(self) -> np.ndarray:
+        return np.array([r.bulk for r in self.rows])
+
+    @property
+    def shear(self) -> np.ndarray:
+        return np.array([r.shear for r in self.rows])
+
+
+def strain_sweep(state: PackState, strains=(1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3), tangential: bool = True,
+                 friction: float | None = None, force_tol: float = DEFAULT_FORCE_TOL,
+                 max_iterations: int = 100) -> SweepResult:
+    """Strain probe at several amplitudes: flat where no contact changes, and where contacts start to change.
+
+    Parameters
+    ----------
+    state : PackState
+        Relaxed pack.
+    strains : sequence of float
+        Amplitudes [-], each in (0, 0.1); sorted ascending here.
+    tangential : bool
+        Tangential springs and rotations.
+    friction : float or None
+        Coulomb coefficient mu [-]: with it the tangential springs slide at |f_t| = mu f_n.
+    force_tol : float
+        Newton tolerance [-].
+    max_iterations : int
+        Newton cap per probe.
+    """
+    t0 = time.perf_counter()
+    rows = []
+    for a in sorted(float(x) for x in strains):
+        m = moduli(state, method="strain-probe", tangential=tangential, strain=a, force_tol=force_tol,
+                   friction=friction, max_iterations=max_iterations)
+        rows.append(SweepRow(strain=a, bulk=m.bulk, shear=m.shear,
+                             contacts_made=sum(p.contacts_made for p in m.probes),
+                             contacts_lost=sum(p.contacts_lost for p in m.probes),
+                             sliding=sum(p.sliding for p in m.probes), converged=m.converged,
+                             wall_time=m.wall_time))
+    changed = [r.strain for r in rows if r.contacts_changed]
+    return SweepResult(rows=tuple(rows), first_change=changed[0] if changed else float("nan"), friction=friction,
+                       wall_time=time.perf_counter() - t0)
+
+
+# ----------------------------------------------------------------------------------------------------
+# Fixed-network compression: K, G ~ p^(1/3)
+# ----------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PressureScalingResult:
+    """Moduli of one contact network compressed without contact changes, or of re-prepared packs.
+
+    Attributes
+    ----------
+    pressure : ndarray
+        Mean stress of each state, compression positive [Pa].
+    bulk, shear : ndarray
+        Hill K and G (linear response) [Pa].
+    coordination : ndarray
+        Contacts per load-bearing grain 2 M / N_active [-].
+    bulk_exponent, shear_exponent : float
+        Slopes of log K and log G against log p (least squares) [-].
+    contacts_changed : int
+        Start contacts lost along the path (0 expected: compression only closes contacts).
+    suppressed_contacts : int
+        Most pairs that overlapped at a stage without belonging to the start network; they are not
+        allowed to interact (that is what "fixed network" means). 0 for re-prepared packs.
+    converged : bool
+        All relaxations converged.
+    wall_time : float
+        [s].
+    """
+
+    pressure: np.ndarray
+    bulk: np.ndarray
+    shear: np.ndarray
+    coordination: np.ndarray
+    bulk_exponent: float
+    shear_exponent: float
+    contacts_changed: int
+    suppressed_contacts: int
+    converged: bool
+    wall_time: float
+
+
+def _exponent(p, y) -> float:
+    return float(np.polyfit(np.log(p), np.log(y), 1)[0])
+
+
+def fixed_network_scaling(state: PackState, volumetric_strains, tangential: bool = True,
+                          force_tol: float = DEFAULT_FORCE_TOL, steps_per_stage: int = 4) -> PressureScalingResult:
+    """Compress ONE pack isotropically without letting contacts change; linear-response K, G at each stage.
+
+    Parameters
+    ----------
+    state : PackState
+        Relaxed starting pack.
+    volumetric_strains : sequence of float
+        Cumulative compressive volumetric strains -tr(eps) [-] (each in [0, 0.3)) of the stages; the cell
+        is scaled by (1 - e/3) per axis and re-relaxed (frictionless Newton) between stages.
+    tangential : bool
+        Moduli with tangential springs and rotations.
+    force_tol : float
+        Newton tolerance [-].
+    steps_per_stage : int
+        Continuation steps between stages (Newton from the previous stage).
+
+    Notes
+    -----
+    Only the pairs touching at the start interact (``fixed_contacts``); compression never opens them,
+    so the network is unchanged and, the contacts being Hertzian, K and G follow p^(1/3) once the overlaps
+    are dominated by the compression (S4 Sec. 5.2: "in the case of constant structure, G and K both vary
+    as p^(1/3)").
+    """
+    t0 = time.perf_counter()
+    strains = np.asarray(volumetric_strains, dtype=float)
+    if np.any(strains < 0) or np.any(strains >= 0.3):
+        raise ValueError(f"volumetric_strains = {strains.tolist()!r} is outside the allowed range [0, 0.3)")
+    start_contacts = fast_contacts(state)
+    pairs0 = set(zip(start_contacts.i.tolist(), start_contacts.j.tolist()))
+    current = state
+    done = 0.0
+    pressures, bulks, shears, zs = [], [], [], []
+    ok = True
+    changed = 0
+    suppressed = 0
+    d_mean = 2.0 * float(np.mean(state.radii))
+    for e in strains:
+        for sub in np.linspace(done, e, steps_per_stage + 1)[1:]:
+            step = (1.0 - sub / 3.0) / (1.0 - done / 3.0) - 1.0
+            if step != 0.0:
+                pn = prepare_probe(current, tangential=False, margin=0.01 * d_mean, fixed_contacts=True)
+                res, _ = relax_fixed_cell(pn, step * np.eye(3), force_tol=force_tol, max_iterations=100)
+                ok &= res.converged
+                current = res.state
+            done = sub
+        c = fast_contacts(current)
+        now = set(zip(c.i.tolist(), c.j.tolist()))
+        changed += len(pairs0 - now)          # start contacts lost (new overlaps do not interact)
+        suppressed = max(suppressed, len(now - pairs0))
+        keep = np.array([(a, b) in pairs0 for a, b in zip(c.i.tolist(), c.j.tolist())], bool)
+        c = type(c)(i=c.i[keep], j=c.j[keep], branch=c.branch[keep], normal=c.normal[keep], overlap=c.overlap[keep])
+        m = moduli(current, tangential=tangential, contacts=c)
+        ok &= m.converged
+        pressures.append(m.pressure); bulks.append(m.bulk); shears.append(m.shear)
+        zs.append(2.0 * m.contacts / (current.n - m.removed.rattler_count))
+    p, k, g = np.array(pressures), np.array(bulks), np.array(shears)
+    return PressureScalingResult(pressure=p, bulk=k, shear=g, coordination=np.array(zs),
+                                 bulk_exponent=_exponent(p, k), shear_exponent=_exponent(p, g),
+                                 contacts_changed=int(changed), suppressed_contacts=int(suppressed),
+                                 converged=bool(ok), wall_time=time.perf_counter() - t0)

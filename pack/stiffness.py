@@ -1,0 +1,898 @@
+"""Stiffness (Hessian) matrix of a Hertz–Mindlin contact network and the affine forces of unit strains.
+
+Kinematics (one contact c between grains i < j, branch l = x_j - x_i, n = l / |l|)
+---------------------------------------------------------------------------------
+Each grain carries a translation u (3 dof) and, when tangential springs are on, a small rotation w
+(3 dof). The relative displacement of the two contact points is
+
+.. math::
+
+    \\Delta = \\epsilon\\,l + u_j - u_i - (a_i w_i + a_j w_j) \\times n,
+    \\qquad a_i = r_i - \\delta/2,\\; a_j = r_j - \\delta/2
+
+where epsilon is the (symmetric) macroscopic strain and the lever arms a place the contact point at
+the middle of the overlap lens, so that a_i + a_j = |l| and a rigid rotation of the whole assembly
+(translations W x and spins w) produces Delta = 0 exactly. The harmonic energy of the contact is
+
+.. math::
+
+    U_c = \\tfrac12 k_n (n\\cdot\\Delta)^2 + \\tfrac12 k_t\\,|P\\Delta|^2
+          - \\tfrac12 g\\,\\frac{f_n}{|l|}\\,|P\\,\\Delta_0|^2,
+    \\qquad P = I - n n^T,\\; \\Delta_0 = \\epsilon\\,l + u_j - u_i
+
+with k_n = 2 E* a, k_t = 8 G* a (DESIGN.md / emt.contact, S4 eqs. 20-21) and g = 1 when the prestress
+(geometric) term is on: it is the transverse part of the Hessian of the Hertz energy U(|l|),
+d^2U/dl dl = k_n n n^T - (f_n/|l|) P. Summed over contacts,
+U = 1/2 q^T H q + q^T F e + 1/2 V e^T C_affine e for the grain dofs q and the Voigt strain e, so
+
+.. math::
+
+    C = C_{\\mathrm{affine}} - \\frac{1}{V} F^T H^{+} F
+    \\qquad (C_{\\mathrm{affine}} = \\text{S4 eq. 27 when } g = 0).
+
+Voigt order 11, 22, 33, 23, 13, 12 with engineering shear strains (gamma_23 = 2 epsilon_23), the
+convention of ``emt.affine_stiffness``.
+
+References
+----------
+S4 eqs. 20-22 and 24-27. Makse, Gland, Johnson & Schwartz (2004), Phys. Rev. E 70, 061302, Sec. IV
+(linear response of a relaxed pack, affine vs relaxed moduli). Maloney & Lemaitre (2006), Phys. Rev.
+E 74, 016118, eq. 9 (non-affine correction C = C_Born - Xi^T H^-1 Xi / V).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import time
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from scipy.spatial import cKDTree
+
+from emt import contact
+from pack.state import Contacts, PackState, contact_stiffness, pair_constants
+
+__all__ = [
+    "VOIGT_PAIRS",
+    "voigt_unit_strain",
+    "voigt_to_tensor_strain",
+    "tensor_to_voigt_stress",
+    "fast_contacts",
+    "SpringNetwork",
+    "contact_network_springs",
+    "find_rattlers",
+    "StiffnessSystem",
+    "assemble_stiffness",
+    "NonaffineSolution",
+    "DIRECT_SOLVER_MAX_DOFS",
+    "CG_TOLERANCE",
+    "LinearSolver",
+    "reduced_matrix",
+    "solve_nonaffine",
+    "candidate_pairs",
+    "ProbeNetwork",
+    "prepare_probe",
+    "FixedCellRelaxResult",
+    "relax_fixed_cell",
+]
+
+#: Voigt index -> tensor index pair (11, 22, 33, 23, 13, 12), as in emt.affine_stiffness.
+VOIGT_PAIRS = ((0, 0), (1, 1), (2, 2), (1, 2), (0, 2), (0, 1))
+
+
+def voigt_unit_strain(k: int) -> np.ndarray:
+    """Symmetric 3x3 strain tensor of the unit Voigt strain e_k (engineering shear: eps_ab = 1/2).
+
+    >>> voigt_unit_strain(3)
+    array([[0. , 0. , 0. ],
+           [0. , 0. , 0.5],
+           [0. , 0.5, 0. ]])
+    """
+    if k not in range(6):
+        raise ValueError(f"k = {k!r} is outside the allowed range 0..5")
+    a, b = VOIGT_PAIRS[k]
+    e = np.zeros((3, 3))
+    if a == b:
+        e[a, a] = 1.0
+    else:
+        e[a, b] = e[b, a] = 0.5
+    return e
+
+
+def voigt_to_tensor_strain(voigt) -> np.ndarray:
+    """3x3 strain tensor [-] from a Voigt strain vector [-] with engineering shears."""
+    v = np.asarray(voigt, dtype=float)
+    if v.shape != (6,):
+        raise ValueError(f"voigt strain has shape {v.shape}; allowed: (6,)")
+    return sum(v[k] * voigt_unit_strain(k) for k in range(6))
+
+
+def tensor_to_voigt_stress(sigma) -> np.ndarray:
+    """Voigt stress vector (s11, s22, s33, s23, s13, s12) [Pa] of a 3x3 stress [Pa] (symmetrised)."""
+    s = 0.5 * (np.asarray(sigma, dtype=float) + np.asarray(sigma, dtype=float).T)
+    return np.array([s[a, b] for a, b in VOIGT_PAIRS])
+
+
+def _cross_matrix(n: np.ndarray) -> np.ndarray:
+    """[n]_x with [n]_x w = n x w, shape (M, 3, 3)."""
+    m = np.zeros(n.shape[:-1] + (3, 3))
+    m[..., 0, 1] = -n[..., 2]
+    m[..., 0, 2] = n[..., 1]
+    m[..., 1, 0] = n[..., 2]
+    m[..., 1, 2] = -n[..., 0]
+    m[..., 2, 0] = -n[..., 1]
+    m[..., 2, 1] = n[..., 0]
+    return m
+
+
+@dataclass(frozen=True)
+class SpringNetwork:
+    """Linearised springs of a contact network (one row per contact).
+
+    Attributes
+    ----------
+    i, j : ndarray of int, shape (M,)
+        Grain indices.
+    branch : ndarray, shape (M, 3)
+        Branch vectors l = x_j - x_i (minimum image) [m].
+    normal : ndarray, shape (M, 3)
+        Unit normals l / |l|.
+    lever_i, lever_j : ndarray, shape (M,)
+        Centre-to-contact-point distances a_i = r_i - delta/2, a_j = r_j - delta/2 [m].
+    normal_force : ndarray, shape (M,)
+        Hertz normal force f_n [N] (repulsive positive).
+    k_n, k_t : ndarray, shape (M,)
+        Normal and tangential stiffness [N/m] (k_t is zero where tangential springs are off).
+    """
+
+    i: np.ndarray
+    j: np.ndarray
+    branch: np.ndarray
+    normal: np.ndarray
+    lever_i: np.ndarray
+    lever_j: np.ndarray
+    normal_force: np.ndarray
+    k_n: np.ndarray
+    k_t: np.ndarray
+
+    @property
+    def count(self) -> int:
+        """Number of contacts M."""
+        return int(self.i.shape[0])
+
+    @property
+    def branch_length(self) -> np.ndarray:
+        """|l| [m]."""
+        return np.linalg.norm(self.branch, axis=1)
+
+    def subset(self, keep: np.ndarray) -> "SpringNetwork":
+        """The network restricted to contacts where ``keep`` is True."""
+        return SpringNetwork(*(getattr(self, f)[keep] for f in
+                                ("i", "j", "branch", "normal", "lever_i", "lever_j", "normal_force", "k_n", "k_t")))
+
+
+def fast_contacts(state: PackState) -> Contacts:
+    """All touching pairs of a pack (same result as ``pack.state.find_contacts``, via a periodic KD-tree).
+
+    Pairs come out sorted by (i, j).
+    """
+    i, j, shift = candidate_pairs(state, 0.0)
+    cell = np.asarray(state.cell, dtype=float)
+    frac = np.asarray(state.positions, dtype=float) @ np.linalg.inv(cell)
+    branch = (frac[j] - frac[i] + shift) @ cell
+    length = np.linalg.norm(branch, axis=1)
+    r = np.asarray(state.radii, dtype=float)
+    overlap = r[i] + r[j] - length
+    keep = overlap > 0
+    order = np.lexsort((j[keep], i[keep]))
+    i, j, branch, length, overlap = (a[keep][order] for a in (i, j, branch, length, overlap))
+    return Contacts(i=i, j=j, branch=branch, normal=branch / length[:, None], overlap=overlap)
+
+
+def contact_network_springs(state: PackState, contacts: Contacts | None = None,
+                            tangential: bool = True) -> SpringNetwork:
+    """Springs of the pack's contacts from ``pack.state.contact_stiffness`` (the one contact law).
+
+    Parameters
+    ----------
+    state : PackState
+        The (relaxed) pack.
+    contacts : Contacts, optional
+        Its contacts; found with :func:`fast_contacts` when omitted.
+    tangential : bool
+        Include Mindlin tangential springs (k_t = 8 G* a); otherwise k_t = 0.
+    """
+    c = fast_contacts(state) if contacts is None else contacts
+    f_n, k_n, k_t = contact_stiffness(state, c)
+    r = np.asarray(state.radii, dtype=float)
+    return SpringNetwork(
+        i=np.asarray(c.i), j=np.asarray(c.j), branch=np.asarray(c.branch), normal=np.asarray(c.normal),
+        lever_i=r[c.i] - 0.5 * c.overlap, lever_j=r[c.j] - 0.5 * c.overlap,
+        normal_force=np.asarray(f_n, dtype=float), k_n=np.asarray(k_n, dtype=float),
+        k_t=np.asarray(k_t, dtype=float) if tangential else np.zeros(c.count),
+    )
+
+
+def find_rattlers(n_grains: int, i: np.ndarray, j: np.ndarray, min_contacts: int) -> tuple[np.ndarray, np.ndarray]:
+    """Iterative rattler removal: drop grains with fewer than ``min_contacts`` contacts until none is left.
+
+    Parameters
+    ----------
+    n_grains : int
+        Number of grains N.
+    i, j : ndarray of int
+        Contact pairs.
+    min_contacts : int
+        Minimum number of contacts of a mechanically stable grain (d + 1 = 4 for frictionless spheres
+        in 3D; 2 with tangential springs). Must be >= 1.
+
+    Returns
+    -------
+    rattler : ndarray of bool, shape (N,)
+        Grains removed.
+    kept_contacts : ndarray of bool, shape (M,)
+        Contacts between non-rattlers.
+
+    >>> r, k = find_rattlers(3, np.array([0, 0]), np.array([1, 2]), 2)
+    >>> r.tolist(), k.tolist()
+    ([True, True, True], [False, False])
+    """
+    if min_contacts < 1:
+        raise ValueError(f"min_contacts = {min_contacts!r} is outside the allowed range >= 1")
+    rattler = np.zeros(n_grains, bool)
+    keep = np.ones(len(i), bool)
+    while True:
+        z = np.bincount(i[keep], minlength=n_grains) + np.bincount(j[keep], minlength=n_grains)
+        new = (~rattler) & (z < min_contacts)
+        if not new.any():
+            return rattler, keep
+        rattler |= new
+        keep &= ~(rattler[i] | rattler[j])
+
+
+@dataclass(frozen=True)
+class StiffnessSystem:
+    """Assembled linear-response system of a contact network.
+
+    Attributes
+    ----------
+    hessian : scipy.sparse.csr_matrix, shape (D, D)
+        Stiffness matrix of all N grains' dofs [N/m, N, N m] (translations then rotations per grain).
+    affine_forces : ndarray, shape (D, 6)
+        Generalised forces dU/dq de_k of the six unit Voigt strains [N, N m].
+    affine_energy : ndarray, shape (6, 6)
+        sum_c (E_k l)^T K_c (E_l l) [N m]; C_affine = affine_energy / V.
+    dofs_per_grain : int
+        6 with rotations, 3 without.
+    volume : float
+        Cell volume V [m^3].
+    """
+
+    hessian: sp.csr_matrix
+    affine_forces: np.ndarray
+    affine_energy: np.ndarray
+    dofs_per_grain: int
+    volume: float
+
+    @property
+    def affine(self) -> np.ndarray:
+        """Affine stiffness tensor C_affine (6x6 Voigt) [Pa]."""
+        return self.affine_energy / self.volume
+
+
+def assemble_stiffness(n_grains: int, network: SpringNetwork, volume: float, rotations: bool,
+                       geometric_stiffness: bool = False) -> StiffnessSystem:
+    """Assemble the stiffness matrix H, affine forces F and affine energy of a contact network.
+
+    Parameters
+    ----------
+    n_grains : int
+        Number of grains N (dofs of every grain are assembled; remove rows for rattlers/pins).
+    network : SpringNetwork
+        The springs.
+    volume : float
+        Cell volume V [m^3].
+    rotations : bool
+        6 dof per grain (translations + small rotations) if True, else 3.
+    geometric_stiffness : bool
+        Add the prestress term -(f_n/|l|) P on the centre-to-centre displacement.
+
+    Notes
+    -----
+    Per contact the 3x(2 dofs) operator B maps the generalised displacements of grains i, j to Delta
+    (module docstring); the contact block is B^T (k_n n n^T + k_t P) B - g (f_n/|l|) D^T P D with D the
+    translation-only part. Assembled in COO form with scipy.sparse (duplicates summed).
+    """
+    net = network
+    m = net.count
+    dpg = 6 if rotations else 3
+    n = net.normal
+    nn = n[:, :, None] * n[:, None, :]
+    proj = np.eye(3)[None] - nn
+    k_spring = net.k_n[:, None, None] * nn + net.k_t[:, None, None] * proj
+    eye = np.broadcast_to(np.eye(3), (m, 3, 3))
+    # B: (M, 3, 2*dpg): [-I, a_i [n]x, I, a_j [n]x]  (w x n = -[n]x w, Delta has -(a w) x n = +a [n]x w)
+    b = np.zeros((m, 3, 2 * dpg))
+    b[:, :, 0:3] = -eye
+    b[:, :, dpg:dpg + 3] = eye
+    if rotations:
+        cx = _cross_matrix(n)
+        b[:, :, 3:6] = net.lever_i[:, None, None] * cx
+        b[:, :, dpg + 3:dpg + 6] = net.lever_j[:, None, None] * cx
+    kb = np.einsum("mab,mbj->maj", k_spring, b)
+    block = np.einsum("mai,maj->mij", b, kb)
+    # affine relative displacements of the six unit strains: (M, 6, 3)
+    unit = np.stack([voigt_unit_strain(k) for k in range(6)])
+    d_aff = np.einsum("kab,mb->mka", unit, net.branch)
+    f_loc = np.einsum("mai,mka->mik", kb, d_aff)             # B^T K (E_k l): (M, 2dpg, 6)
+    e_aff = np.einsum("mka,mab,mlb->kl", d_aff, k_spring, d_aff)
+    if geometric_stiffness:
+        g = net.normal_force / net.branch_length
+        d = np.zeros((m, 3, 2 * dpg))
+        d[:, :, 0:3] = -eye
+        d[:, :, dpg:dpg + 3] = eye
+        gp = g[:, None, None] * proj
+        gpd = np.einsum("mab,mbj->maj", gp, d)
+        block -= np.einsum("mai,maj->mij", d, gpd)
+        f_loc -= np.einsum("mai,mka->mik", gpd, d_aff)
+        e_aff -= np.einsum("mka,mab,mlb->kl", d_aff, gp, d_aff)
+    dof = np.concatenate([net.i[:, None] * dpg + np.arange(dpg), net.j[:, None] * dpg + np.arange(dpg)], axis=1)
+    rows = np.broadcast_to(dof[:, :, None], block.shape).ravel()
+    cols = np.broadcast_to(dof[:, None, :], block.shape).ravel()
+    ndof = n_grains * dpg
+    h = sp.coo_matrix((block.ravel(), (rows, cols)), shape=(ndof, ndof)).tocsr()
+    forces = np.zeros((ndof, 6))
+    np.add.at(forces, dof.ravel(), f_loc.reshape(-1, 6))
+    return StiffnessSystem(hessian=h, affine_forces=forces, affine_energy=0.5 * (e_aff + e_aff.T),
+                           dofs_per_grain=dpg, volume=float(volume))
+
+
+#: Systems with at most this many dofs are solved by sparse LU (SuperLU); larger ones by block-Jacobi
+#: preconditioned CG. 3D periodic packs fill in badly under LU (cost ~ D^2), CG stays ~ D sqrt(kappa).
+DIRECT_SOLVER_MAX_DOFS = 4000
+
+#: Relative residual ||H x - b|| / ||b|| at which CG stops. The moduli are a quadratic functional
+#: F^T x of the solution, whose error falls like the square of the energy-norm error, so 1e-10 leaves
+#: them exact to far below 1e-8.
+CG_TOLERANCE = 1e-10
+
+
+class LinearSolver:
+    """Solver for H x = b on a reduced (kept-dof) stiffness matrix: sparse LU or block-Jacobi PCG.
+
+    Parameters
+    ----------
+    h : scipy.sparse matrix, shape (D, D)
+        Symmetric stiffness matrix.
+    groups : ndarray of int, shape (D,)
+        Grain of each dof (the block-Jacobi blocks).
+    positions : ndarray of int, shape (D,)
+        Position of each dof inside its grain's block (0..dpg-1).
+    dofs_per_grain : int
+        Block size.
+    method : {"auto", "direct", "cg"}
+        "auto": direct up to DIRECT_SOLVER_MAX_DOFS dofs, CG above.
+    tolerance : float
+        CG relative residual [-].
+    max_iterations : int
+        CG iteration cap.
+    """
+
+    def __init__(self, h, groups, positions, dofs_per_grain, method="auto", tolerance=CG_TOLERANCE,
+                 max_iterations=20000):
+        if method not in ("auto", "direct", "cg"):
+            raise ValueError(f"solver = {method!r}; allowed: 'auto', 'direct', 'cg'")
+        self.h = h.tocsr()
+        self.regularization = 0.0
+        self.tolerance = tolerance
+        self.max_iterations = max_iterations
+        d = h.shape[0]
+        self.method = ("direct" if d <= DIRECT_SOLVER_MAX_DOFS else "cg") if method == "auto" else method
+        if self.method == "direct":
+            hc = self.h.tocsc()
+            opts = dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+            try:
+                self._lu = spla.splu(hc, **opts)
+            except RuntimeError:
+                self.regularization = 1e-12 * float(np.mean(np.abs(hc.diagonal())))
+                self._lu = spla.splu((hc + self.regularization * sp.identity(d, format="csc")).tocsc(), **opts)
+        else:
+            _, g = np.unique(groups, return_inverse=True)
+            self._g, self._pos, self._dpg = g, np.asarray(positions), int(dofs_per_grain)
+            ng = int(g.max()) + 1 if g.size else 0
+            blocks = np.zeros((ng, self._dpg, self._dpg))
+            present = np.zeros((ng, self._dpg), bool)
+            present[g, self._pos] = True
+            # identity on padding dofs (the pinned grain's translation), H's diagonal blocks elsewhere
+            blocks[:, range(self._dpg), range(self._dpg)] = np.where(present, 0.0, 1.0)
+            coo = self.h.tocoo()
+            same = g[coo.row] == g[coo.col]
+            blocks[g[coo.row[same]], self._pos[coo.row[same]], self._pos[coo.col[same]]] += coo.data[same]
+            inv = np.linalg.pinv(blocks, hermitian=True)
+            # block-diagonal inverse as a sparse matrix on the kept dofs
+            slot = -np.ones((ng, self._dpg), int)
+            slot[g, self._pos] = np.arange(d)
+            rr = np.broadcast_to(slot[:, :, None], inv.shape)
+            cc = np.broadcast_to(slot[:, None, :], inv.shape)
+            ok = (rr >= 0) & (cc >= 0)
+            self._m = sp.csr_matrix((inv[ok], (rr[ok], cc[ok])), shape=(d, d))
+
+    def _precondition(self, r):
+        return self._m @ r
+
+    def solve(self, b: np.ndarray, x0: np.ndarray | None = None) -> tuple[np.ndarray, float, int]:
+        """x, worst relative residual [-], iterations (1 for LU)."""
+        b2 = b.reshape(b.shape[0], -1)
+        bn = np.linalg.norm(b2, axis=0)
+        bn_safe = np.where(bn > 0, bn, 1.0)
+        if self.method == "direct":
+            x = self._lu.solve(b2)
+            res = float(np.max(np.linalg.norm(self.h @ x - b2, axis=0) / bn_safe))
+            return x.reshape(b.shape), res, 1
+        x = np.zeros_like(b2) if x0 is None else x0.reshape(b2.shape).copy()
+        r = b2 - self.h @ x
+        z = self._precondition(r)
+        p = z.copy()
+        rz = np.einsum("ik,ik->k", r, z)
+        it = 0
+        rel = np.sqrt(np.einsum("ik,ik->k", r, r)) / bn_safe
+        active = (rel > self.tolerance) & (bn > 0)
+        while active.any() and it < self.max_iterations:
+            ap = self.h @ p
+            pap = np.einsum("ik,ik->k", p, ap)
+            alpha = np.where(active & (pap != 0), rz / np.where(pap != 0, pap, 1.0), 0.0)
+            x += alpha * p
+            r -= alpha * ap
+            rel = np.sqrt(np.einsum("ik,ik->k", r, r)) / bn_safe
+            active = (rel > self.tolerance) & (bn > 0)
+            z = self._precondition(r)
+            rz_new = np.einsum("ik,ik->k", r, z)
+            beta = np.where(active, rz_new / np.where(rz != 0, rz, 1.0), 0.0)
+            p = z + beta * p
+            rz = rz_new
+            it += 1
+        res = float(np.max(np.linalg.norm(b2 - self.h @ x, axis=0) / bn_safe))
+        return x.reshape(b.shape), res, it
+
+
+@dataclass(frozen=True)
+class NonaffineSolution:
+    """Solution of H x = F for the non-affine relaxation of the six unit strains.
+
+    Attributes
+    ----------
+    displacements : ndarray, shape (D, 6)
+        Non-affine generalised displacements per unit strain (zero on removed/pinned dofs) [m, rad].
+    correction : ndarray, shape (6, 6)
+        F^T H^+ F [N m] (subtract / V from the affine tensor).
+    residual : float
+        max_k ||H x_k - F_k|| / ||F_k|| over the kept dofs [-].
+    converged : bool
+        residual below ``tolerance``.
+    iterations : int
+        1 for the direct (sparse LU) solve; CG iterations otherwise.
+    solver : str
+        "direct" or "cg".
+    spin_pins : int
+        Number of floppy spin directions pinned (grains whose contacts are all collinear).
+    regularization : float
+        Diagonal shift added because the reduced matrix was still singular [same units as H]; 0 if none.
+    """
+
+    displacements: np.ndarray
+    correction: np.ndarray
+    residual: float
+    converged: bool
+    iterations: int
+    solver: str
+    spin_pins: int
+    regularization: float
+
+
+def reduced_matrix(system: StiffnessSystem, kept_dofs: np.ndarray):
+    """H restricted to ``kept_dofs`` with exactly floppy spins pinned; returns (H_kept, spin_pins)."""
+    h = system.hessian[kept_dofs][:, kept_dofs].tocsc()
+    if system.dofs_per_grain == 6:
+        return _pin_floppy_spins(h, kept_dofs)
+    return h, 0
+
+
+def solve_nonaffine(system: StiffnessSystem, kept_dofs: np.ndarray, tolerance: float = 1e-8,
+                    solver: str = "auto") -> NonaffineSolution:
+    """Solve H x = F on the kept dofs (sparse LU for small systems, block-Jacobi PCG for large; six RHS).
+
+    Parameters
+    ----------
+    system : StiffnessSystem
+        Assembled H and F.
+    kept_dofs : ndarray of int
+        Dofs that remain after removing rattlers and pinning one grain's translation.
+    tolerance : float
+        Relative residual below which the solve counts as converged [-].
+    solver : {"auto", "direct", "cg"}
+        See :class:`LinearSolver`.
+
+    Notes
+    -----
+    Exactly floppy spins (a grain whose contact normals are all collinear has a free spin about that
+    axis) are pinned by adding lambda v v^T to H: v is an exact null vector with F . v = 0, so the
+    solution on the range of H is unchanged. If SuperLU still reports a singular matrix, a diagonal
+    shift of 1e-12 times the mean diagonal is added and reported in ``regularization``.
+    """
+    h, pins = reduced_matrix(system, kept_dofs)
+    f = system.affine_forces[kept_dofs]
+    dpg = system.dofs_per_grain
+    ls = LinearSolver(h, kept_dofs // dpg, kept_dofs % dpg, dpg, method=solver)
+    x, residual, its = ls.solve(f)
+    full = np.zeros_like(system.affine_forces)
+    full[kept_dofs] = x
+    corr = f.T @ x
+    return NonaffineSolution(displacements=full, correction=0.5 * (corr + corr.T), residual=residual,
+                             converged=bool(residual < tolerance and np.all(np.isfinite(x))), iterations=its,
+                             solver=ls.method, spin_pins=pins, regularization=ls.regularization)
+
+
+def _pin_floppy_spins(h: sp.csc_matrix, kept_dofs: np.ndarray) -> tuple[sp.csc_matrix, int]:
+    """Add lambda v v^T for exact null spin directions of the 3x3 rotational diagonal blocks."""
+    is_rot = (kept_dofs % 6) >= 3
+    rot_pos = np.nonzero(is_rot)[0]
+    if rot_pos.size == 0:
+        return h, 0
+    # kept rotational dofs come in complete triples per grain (rattlers are removed whole)
+    trip = rot_pos.reshape(-1, 3)
+    blocks = np.zeros((trip.shape[0], 3, 3))
+    hcsr = h.tocsr()
+    for a in range(3):
+        for b in range(3):
+            blocks[:, a, b] = np.asarray(hcsr[trip[:, a], trip[:, b]]).ravel()
+    w, v = np.linalg.eigh(blocks)
+    scale = np.maximum(w[:, -1], np.finfo(float).tiny)
+    floppy = w < 1e-10 * scale[:, None]
+    if not floppy.any():
+        return h, 0
+    gi, mode = np.nonzero(floppy)
+    rows, cols, vals = [], [], []
+    for g, md in zip(gi, mode):
+        vec = v[g, :, md]
+        for a in range(3):
+            for b in range(3):
+                rows.append(trip[g, a]); cols.append(trip[g, b]); vals.append(scale[g] * vec[a] * vec[b])
+    add = sp.coo_matrix((vals, (rows, cols)), shape=h.shape).tocsc()
+    return (h + add).tocsc(), int(len(gi))
+
+
+# ----------------------------------------------------------------------------------------------------
+# Nonlinear contact forces and Newton relaxation at fixed cell (the strain probe's re-relaxation)
+# ----------------------------------------------------------------------------------------------------
+_PROBE_DOC = """Nonlinear contact forces and a Newton relaxation at fixed cell (used by the strain probe).
+
+Private to pack.moduli (owned with it). The model, for the pairs that may touch during a probe:
+
+- normal: full nonlinear Hertz, f_n = 4/3 E* sqrt(R*) delta^(3/2) with the current overlap (emt.contact);
+- tangential (only on contacts present at the start of the probe, when ``tangential``): a linear
+  Mindlin spring of the start stiffness k_t0 = 8 G* a_0 loaded by the tangential part of the relative
+  contact-point displacement accumulated since the start,
+  s = (l - l_0) - (a_i theta_i + a_j theta_j) x n, f_t = -k_t0 P s;
+- with ``friction`` mu: Coulomb cap |f_t| <= mu f_n (the contact then counts as sliding); without it the
+  springs never slide;
+- contacts made during the probe get the Hertz normal force only (no tangential spring); contacts lost
+  carry no force.
+
+Newton: the residual is the net force and torque on every free grain; the Jacobian is the stiffness
+matrix of pack.stiffness.assemble_stiffness at the current configuration with the geometric
+(prestress) term, i.e. the exact Hessian of the Hertz energy plus the tangential springs. The
+factorisation is reused while the residual falls by at least a factor 4 per iteration (modified
+Newton) and refreshed otherwise; a backtracking line search on the residual norm, and a
+Levenberg-Marquardt shift (1e-8 x mean diagonal, x10 per failure) when no step length reduces the
+residual (contacts opening, grains turning into rattlers).
+"""
+
+
+
+
+def candidate_pairs(state: PackState, margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pairs (i < j) whose surface gap is below ``margin`` [m], with the integer image shift of j.
+
+    Returns i, j and shift (M, 3) such that l = (s_j - s_i + shift) @ cell is the minimum image.
+    """
+    cell = np.asarray(state.cell, dtype=float)
+    r = np.asarray(state.radii, dtype=float)
+    s_raw = np.asarray(state.positions, dtype=float) @ np.linalg.inv(cell)
+    s = s_raw - np.floor(s_raw)
+    cutoff = 2.0 * r.max() + margin
+    if np.allclose(cell, np.diag(np.diag(cell))):
+        box = np.diag(cell).copy()
+        x = s * box
+        x = np.where(x >= box, x - box, x)
+        tree = cKDTree(x, boxsize=box)
+        pairs = tree.query_pairs(cutoff, output_type="ndarray")
+        i, j = np.minimum(pairs[:, 0], pairs[:, 1]), np.maximum(pairs[:, 0], pairs[:, 1])
+    else:
+        ii, jj = [], []
+        for a in range(len(r)):
+            ds = s[a + 1:] - s[a]
+            ds -= np.round(ds)
+            d = np.linalg.norm(ds @ cell, axis=1)
+            b = np.nonzero(d < cutoff)[0] + a + 1
+            ii.append(np.full(b.size, a)); jj.append(b)
+        i = np.concatenate(ii) if ii else np.zeros(0, int)
+        j = np.concatenate(jj) if jj else np.zeros(0, int)
+    ds = s_raw[j] - s_raw[i]           # shifts refer to the unwrapped coordinates callers use
+    shift = -np.round(ds)
+    l = (ds + shift) @ cell
+    gap = np.linalg.norm(l, axis=1) - r[i] - r[j]
+    keep = gap < margin
+    return i[keep], j[keep], shift[keep]
+
+
+@dataclass(frozen=True)
+class ProbeNetwork:
+    """Pairs that may touch during a probe, with their start geometry (see module docstring)."""
+
+    state: PackState
+    frac: np.ndarray          # (N, 3) fractional coordinates of the start state
+    i: np.ndarray
+    j: np.ndarray
+    shift: np.ndarray         # (M, 3) image shifts
+    branch0: np.ndarray       # (M, 3) start branch vectors [m]
+    initial: np.ndarray       # (M,) bool, in contact at the start
+    e_star: np.ndarray
+    r_star: np.ndarray
+    k_t0: np.ndarray          # (M,) start tangential stiffness (0 where none) [N/m]
+    removed: np.ndarray       # (N,) bool, rattlers held at their affine positions
+    free_dofs: np.ndarray     # dofs solved for
+    rotations: bool
+    min_contacts: int
+
+
+def prepare_probe(state: PackState, tangential: bool, margin: float, min_contacts: int | None = None,
+                  fixed_contacts: bool = False) -> ProbeNetwork:
+    """Candidate pairs, start springs, rattlers and free dofs for probes of ``state``.
+
+    ``fixed_contacts`` keeps only the pairs in contact at the start (no contact can be made).
+    """
+    i, j, shift = candidate_pairs(state, margin)
+    cell = np.asarray(state.cell, dtype=float)
+    frac = np.asarray(state.positions, dtype=float) @ np.linalg.inv(cell)
+    l0 = (frac[j] - frac[i] + shift) @ cell
+    r = np.asarray(state.radii, dtype=float)
+    delta0 = r[i] + r[j] - np.linalg.norm(l0, axis=1)
+    initial = delta0 > 0
+    mc = (2 if tangential else 4) if min_contacts is None else min_contacts
+    rattler, keep_c = find_rattlers(state.n, i[initial], j[initial], mc)
+    keep = ~(rattler[i] | rattler[j])
+    if fixed_contacts:
+        keep &= initial
+    i, j, shift, l0, initial, delta0 = i[keep], j[keep], shift[keep], l0[keep], initial[keep], delta0[keep]
+    e_star, g_star, r_star = pair_constants(state, i, j)
+    k_t0 = np.where(initial, contact.mindlin_stiffness(delta0, g_star, r_star), 0.0) if tangential else np.zeros(i.size)
+    dpg = 6 if tangential else 3
+    active = np.nonzero(~rattler)[0]
+    if active.size == 0:
+        raise ValueError("every grain is a rattler: the pack has no load-bearing network")
+    dofs = (active[:, None] * dpg + np.arange(dpg)).ravel()
+    dofs = dofs[3:]   # pin the translation of the first load-bearing grain (rigid translations)
+    return ProbeNetwork(state=state, frac=frac, i=i, j=j, shift=shift, branch0=l0, initial=initial,
+                        e_star=np.asarray(e_star, float) * np.ones(i.size), r_star=np.asarray(r_star, float),
+                        k_t0=np.asarray(k_t0, float), removed=rattler, free_dofs=dofs, rotations=tangential,
+                        min_contacts=mc)
+
+
+@dataclass(frozen=True)
+class _Eval:
+    gen_force: np.ndarray     # (N*dpg,)
+    stress: np.ndarray        # (3, 3) tension positive [Pa]
+    touching: np.ndarray      # (M,) bool
+    sliding: np.ndarray       # (M,) bool
+    network: SpringNetwork   # linearised springs of the touching pairs (for the Jacobian)
+    force_scale: float
+
+
+def _evaluate(pn: ProbeNetwork, cell: np.ndarray, u: np.ndarray, theta: np.ndarray,
+              friction: float | None) -> _Eval:
+    r = np.asarray(pn.state.radii, dtype=float)
+    i, j = pn.i, pn.j
+    l = (pn.frac[j] - pn.frac[i] + pn.shift) @ cell + u[j] - u[i]
+    dist = np.linalg.norm(l, axis=1)
+    delta = r[i] + r[j] - dist
+    touch = delta > 0
+    n = l / dist[:, None]
+    f_n = np.where(touch, contact.hertz_force(delta, pn.e_star, pn.r_star), 0.0)
+    k_n = np.where(touch, contact.hertz_stiffness(delta, pn.e_star, pn.r_star), 0.0)
+    a_i, a_j = r[i] - 0.5 * delta, r[j] - 0.5 * delta
+    f = f_n[:, None] * n
+    k_t = np.zeros(i.size)
+    sliding = np.zeros(i.size, bool)
+    if pn.rotations:
+        spring = touch & (pn.k_t0 > 0)
+        rot = a_i[:, None] * theta[i] + a_j[:, None] * theta[j]
+        s = (l - pn.branch0) - np.cross(rot, n)
+        s_t = s - np.sum(s * n, axis=1)[:, None] * n
+        f_t = -pn.k_t0[:, None] * s_t
+        k_t = np.where(spring, pn.k_t0, 0.0)
+        if friction is not None:
+            mag = np.linalg.norm(f_t, axis=1)
+            cap = friction * f_n
+            sliding = spring & (mag > cap)
+            scale = np.where(sliding, cap / np.where(mag > 0, mag, 1.0), 1.0)
+            f_t = f_t * scale[:, None]
+            k_t = k_t * scale
+        f = f + np.where(spring[:, None], f_t, 0.0)
+    n_g = pn.state.n
+    dpg = 6 if pn.rotations else 3
+    gf = np.zeros((n_g, dpg))
+    np.add.at(gf[:, 0:3], j, f)
+    np.add.at(gf[:, 0:3], i, -f)
+    if pn.rotations:
+        nxf = np.cross(n, f)
+        np.add.at(gf[:, 3:6], i, -a_i[:, None] * nxf)
+        np.add.at(gf[:, 3:6], j, -a_j[:, None] * nxf)
+    vol = abs(np.linalg.det(cell))
+    fl = np.einsum("ma,mb->ab", f, l)
+    stress = -0.5 * (fl + fl.T) / vol
+    t = touch
+    net = SpringNetwork(i=i[t], j=j[t], branch=l[t], normal=n[t], lever_i=a_i[t], lever_j=a_j[t],
+                         normal_force=f_n[t], k_n=k_n[t], k_t=k_t[t])
+    scale = float(np.mean(f_n[t])) if t.any() else 1.0
+    return _Eval(gen_force=gf.ravel(), stress=stress, touching=touch, sliding=sliding, network=net,
+                 force_scale=scale)
+
+
+def _factorize(pn: ProbeNetwork, ev: _Eval, cell: np.ndarray, solver: str = "auto", damping: float = 0.0) -> LinearSolver:
+    sys_ = assemble_stiffness(pn.state.n, ev.network, abs(np.linalg.det(cell)), rotations=pn.rotations,
+                              geometric_stiffness=True)
+    h, _ = reduced_matrix(sys_, pn.free_dofs)
+    if damping > 0:   # Levenberg-Marquardt shift, relative to the mean diagonal
+        h = (h + damping * float(np.mean(np.abs(h.diagonal()))) * sp.identity(h.shape[0], format="csc")).tocsc()
+    dpg = sys_.dofs_per_grain
+    return LinearSolver(h, pn.free_dofs // dpg, pn.free_dofs % dpg, dpg, method=solver)
+
+
+@dataclass(frozen=True)
+class FixedCellRelaxResult:
+    """Outcome of a Newton relaxation at fixed (strained) cell.
+
+    Attributes
+    ----------
+    state : PackState
+        Relaxed pack (strained cell and positions; ``rotations`` accumulated when tangential).
+    stress : ndarray, shape (3, 3)
+        Contact stress -(1/V) sum sym(f x l) of S4 eq. 22, TENSION positive [Pa].
+    converged : bool
+        Residual below ``force_tol``.
+    residual : float
+        max |net force| / mean normal force, or max |torque| / (mean normal force * mean radius) [-].
+    tolerance : float
+        Tolerance applied: max(force_tol, round-off floor 10 eps L / median overlap) [-].
+    iterations : int
+        Newton iterations.
+    factorizations : int
+        Jacobian assemblies/factorisations done.
+    linear_iterations : int
+        CG iterations summed over Newton steps (1 per step for LU).
+    contacts_made, contacts_lost, sliding : int
+        Pairs touching now but not at the start; touching at the start but not now; sliding (|f_t| at
+        the Coulomb cap).
+    wall_time : float
+        [s].
+    """
+
+    state: PackState
+    stress: np.ndarray
+    converged: bool
+    residual: float
+    tolerance: float
+    iterations: int
+    factorizations: int
+    linear_iterations: int
+    contacts_made: int
+    contacts_lost: int
+    sliding: int
+    wall_time: float
+
+
+def relax_fixed_cell(pn: ProbeNetwork, strain: np.ndarray, friction: float | None = None,
+                     force_tol: float = 1e-9, max_iterations: int = 50, lu=None,
+                     solver: str = "auto") -> tuple[FixedCellRelaxResult, object]:
+    """Apply the affine strain (3x3 [-]) to the start state of ``pn`` and relax at fixed cell by Newton.
+
+    Parameters
+    ----------
+    pn : ProbeNetwork
+        From :func:`prepare_probe`.
+    strain : ndarray, shape (3, 3)
+        Symmetric strain: cell rows a -> (I + strain) a, positions mapped affinely [-].
+    friction : float or None
+        Coulomb coefficient mu [-] (>= 0) or None for springs that never slide.
+    force_tol : float
+        Relative force/torque tolerance (see ``residual``) [-], > 0; raised to the round-off floor
+        10 eps L / median overlap when it is below it (reported as ``tolerance``).
+    max_iterations : int
+        Newton iteration cap (the loop also stops after 6 consecutive non-decreasing iterations).
+    lu : LinearSolver, optional
+        A Jacobian solver to start from (reused across probes while Newton converges fast).
+    solver : {"auto", "direct", "cg"}
+        Linear solver of the Newton steps (:class:`LinearSolver`).
+
+    Returns
+    -------
+    (FixedCellRelaxResult, lu) — the last factorisation, for reuse.
+    """
+    if not force_tol > 0:
+        raise ValueError(f"force_tol = {force_tol!r} is outside the allowed range (0, inf)")
+    if friction is not None and not friction >= 0:
+        raise ValueError(f"friction = {friction!r} is outside the allowed range [0, inf)")
+    t0 = time.perf_counter()
+    state = pn.state
+    cell = np.asarray(state.cell, dtype=float) @ (np.eye(3) + strain).T
+    n_g = state.n
+    dpg = 6 if pn.rotations else 3
+    q = np.zeros(n_g * dpg)
+    r_mean = float(np.mean(state.radii))
+
+    def unpack(qv):
+        qq = qv.reshape(n_g, dpg)
+        return qq[:, 0:3], (qq[:, 3:6] if pn.rotations else None)
+
+    def resid(ev):
+        g = ev.gen_force.reshape(n_g, dpg)[~pn.removed]
+        rf = np.max(np.linalg.norm(g[:, 0:3], axis=1)) / ev.force_scale
+        if pn.rotations:
+            rf = max(rf, np.max(np.linalg.norm(g[:, 3:6], axis=1)) / (ev.force_scale * r_mean))
+        return float(rf)
+
+    zeros_t = np.zeros((n_g, 3))
+    u, th = unpack(q)
+    ev = _evaluate(pn, cell, u, th if th is not None else zeros_t, friction)
+    res = resid(ev)
+    it = 0
+    nfac = 0
+    linear_its = 0
+    prev = np.inf
+    # round-off floor of the relative force residual: overlaps are differences of O(L) coordinates
+    r_all = np.asarray(state.radii, dtype=float)
+    d0 = r_all[pn.i] + r_all[pn.j] - np.linalg.norm(pn.branch0, axis=1)
+    d0 = d0[d0 > 0]
+    floor = 10.0 * np.finfo(float).eps * float(np.max(np.abs(cell))) / float(np.median(d0)) if d0.size else 0.0
+    tol = max(force_tol, floor)
+    damping = 0.0
+    failures = 0
+    while res > tol and it < max_iterations and failures < 6:
+        if lu is None or res > 0.25 * prev:
+            lu = _factorize(pn, ev, cell, solver, damping)
+            nfac += 1
+        step = np.zeros_like(q)
+        step[pn.free_dofs], _, cg_its = lu.solve(ev.gen_force[pn.free_dofs])
+        linear_its += cg_its
+        alpha = 1.0
+        for _ in range(6):
+            u, th = unpack(q + alpha * step)
+            ev_new = _evaluate(pn, cell, u, th if th is not None else zeros_t, friction)
+            res_new = resid(ev_new)
+            if res_new < res:
+                break
+            alpha *= 0.5
+        it += 1
+        if res_new < res:
+            q = q + alpha * step
+            prev, res, ev = res, res_new, ev_new
+            damping = damping / 10.0 if damping > 1e-12 else 0.0
+            failures = 0
+        else:
+            failures += 1   # no decrease along the Newton direction: damp (Levenberg-Marquardt) and refactor
+            damping = 1e-8 if damping == 0.0 else 10.0 * damping
+            lu, prev = None, np.inf
+    u, th = unpack(q)
+    x = pn.frac @ cell + u
+    new_state = PackState(cell=cell, positions=x, radii=state.radii, material=state.material,
+                          grains=state.grains,
+                          rotations=(th.copy() if th is not None else state.rotations))
+    made = int(np.sum(ev.touching & ~pn.initial))
+    lost = int(np.sum(~ev.touching & pn.initial))
+    out = FixedCellRelaxResult(state=new_state, stress=ev.stress, converged=bool(res <= tol), residual=res,
+                               tolerance=tol,
+                               iterations=it, factorizations=nfac, linear_iterations=linear_its, contacts_made=made, contacts_lost=lost,
+                               sliding=int(np.sum(ev.sliding)), wall_time=time.perf_counter() - t0)
+    return out, lu

@@ -79,8 +79,9 @@ class Column:
     min_confining_stress : float
         Floor p_min [Pa], >= 0, of the mean effective stress at which the law is evaluated:
         moduli are K(max(p, p_min)), G(max(p, p_min)). The free surface has p = 0 where a
-        pressure-dependent modulus vanishes; the floor (or a surcharge) keeps the stiffness positive.
-        With a surcharge larger than p_min the floor is never active in compression.
+        pressure-dependent modulus vanishes; so does the stress-free state the load stepping starts
+        from. The floor keeps the stiffness positive; it must be > 0 for a law with G(0) = 0. With a
+        surcharge above p_min it is active only during the first Newton iterations.
     fluid : PoreFluid or None
         Pore fluid below the water table: its density sets the pore pressure and buoyancy, and the
         saturated P-wave modulus follows Gassmann. None: pore water of density ``WATER_DENSITY`` for
@@ -88,7 +89,8 @@ class Column:
     sides : str
         "periodic" or "rollers" (2D/3D; ignored in 1D), see the module docstring.
     surcharge_width : float or None
-        Width [m] of a strip surcharge centred on the column; None: the whole top surface.
+        Width [m] of a strip surcharge centred on the column; None: the whole top surface. The strip
+        edges must lie on element boundaries.
     """
 
     height: float
@@ -133,11 +135,17 @@ class Column:
                 raise ValueError("surcharge_width is only allowed for dim 2 or 3 (a 1D column is laterally uniform)")
             if not (0.0 < self.surcharge_width <= self.column_width):
                 raise ValueError(f"surcharge_width = {self.surcharge_width!r} is outside the allowed range (0, {self.column_width}]")
-        if self.surcharge == 0.0 and self.min_confining_stress == 0.0:
+            edge = 0.5 * (self.column_width - self.surcharge_width) / (self.column_width / self.n_lateral)
+            if abs(edge - round(edge)) > 1e-9:
+                raise ValueError(f"surcharge_width = {self.surcharge_width!r}: the strip edges must lie on element "
+                                 f"boundaries (element width {self.column_width / self.n_lateral} m) so the load "
+                                 "is integrated exactly")
+        if self.min_confining_stress == 0.0:
             g0 = float(np.min(np.asarray(self.law(np.zeros(1)).shear)))
             if g0 <= 0.0:
-                raise ValueError("min_confining_stress = 0.0 with surcharge = 0.0: the law's shear modulus vanishes "
-                                 "at the free surface (p = 0); give min_confining_stress > 0 [Pa] or a surcharge > 0 [Pa]")
+                raise ValueError("min_confining_stress = 0.0: the law's shear modulus vanishes at p = 0, which is "
+                                 "the stress-free initial state of the solve and the free surface (without a "
+                                 "surcharge); give min_confining_stress > 0 [Pa]")
 
     # ---------------------------------------------------------------- derived geometry
     @property

@@ -116,8 +116,9 @@ class QuadratureFields:
 class GeostaticResult:
     """Geostatic state of a column.
 
-    Profile attributes (``depth`` ... ``p_speed``) are 1D arrays at the quadrature points of the vertical
-    element stack nearest the column centre line, sorted by depth. Stresses are effective,
+    Profile attributes (``depth`` ... ``p_speed``) are 1D arrays at the quadrature-point depths of the
+    vertical element stack(s) nearest the column centre line (averaged over the points at each depth),
+    sorted by depth. Stresses are effective,
     compression positive [Pa].
 
     Attributes
@@ -137,6 +138,9 @@ class GeostaticResult:
     wall_time : float
         [s].
     depth : ndarray  [m]
+    base_reaction : float
+        Total upward force of the base on the soil [N per m^2 of column (1D), per m (2D), N (3D)];
+        equals the weight plus the surcharge load by equilibrium.
     mean_stress : ndarray  [Pa]
     vertical_stress : ndarray  [Pa]
     horizontal_stress : ndarray  [Pa]
@@ -157,6 +161,7 @@ class GeostaticResult:
     factorizations: int
     wall_time: float
     depth: np.ndarray
+    base_reaction: float
     mean_stress: np.ndarray
     vertical_stress: np.ndarray
     horizontal_stress: np.ndarray
@@ -170,6 +175,10 @@ class GeostaticResult:
 
 
 # ---------------------------------------------------------------------------------------- local update
+class LocalUpdateError(RuntimeError):
+    """The backward-Euler mean-stress equation has no solution for a trial strain increment."""
+
+
 def _local_update(law, p_min, stress_n, p_n, dstrain, max_iter=60):
     """Backward-Euler hypoelastic update at every quadrature point (see module docstring).
 
@@ -204,8 +213,9 @@ def _local_update(law, p_min, stress_n, p_n, dstrain, max_iter=60):
             lo = np.where(bad_lo, lo - span, lo)
             hi = np.where(bad_hi, hi + span, hi)
         else:
-            raise RuntimeError("local stress update: could not bracket the mean stress (law too stiffening "
-                               "for the strain increment); use more load_steps")
+            raise LocalUpdateError("local stress update: no mean stress solves p = p_n - K(p) de_v (the law "
+                                   "stiffens too fast for this strain increment: K'(p) |de_v| >= 1); use more "
+                                   "load_steps")
         for _ in range(max_iter):
             step = np.where(df > 0, f / np.where(df > 0, df, 1.0), np.inf)
             p_new = p - step
@@ -219,7 +229,7 @@ def _local_update(law, p_min, stress_n, p_n, dstrain, max_iter=60):
             if not np.any(active):
                 break
         else:
-            raise RuntimeError(f"local stress update did not converge: max |f| = {np.max(np.abs(f)):.3e} Pa")
+            raise LocalUpdateError(f"local stress update did not converge: max |f| = {np.max(np.abs(f)):.3e} Pa")
     ph = np.maximum(p, p_min)
     k, g = evaluate_law(law, ph)
     dk, dg = evaluate_law(law, ph, derivative=True)
@@ -396,8 +406,11 @@ def geostatic(col: Column, load_steps: int = 4, tolerance: float = 1e-10, max_it
     op = disc.operator
 
     def state_at(u_trial, u_start, stress_n, p_n, lam):
-        de = op.strain(u_trial - u_start)
-        out = _local_update(col.law, p_min, stress_n, p_n, de)
+        """Stress update and residual at a trial displacement; (None, None) if the update has no solution."""
+        try:
+            out = _local_update(col.law, p_min, stress_n, p_n, op.strain(u_trial - u_start))
+        except LocalUpdateError:
+            return None, None
         r = T.T @ (op.internal_force(out[0]) - lam * f_ext)
         return out, r
 
@@ -406,6 +419,9 @@ def geostatic(col: Column, load_steps: int = 4, tolerance: float = 1e-10, max_it
         u_start, stress_n, p_n = u.copy(), stress, p
         u = u_start + du_prev                      # linear extrapolation predictor
         out, r = state_at(u, u_start, stress_n, p_n, lam)
+        if out is None:                            # predictor too far: start from the last state
+            u = u_start.copy()
+            out, r = state_at(u, u_start, stress_n, p_n, lam)
         rn = float(np.linalg.norm(r))
         hist = [rn / f_norm]
         it = 0
@@ -416,12 +432,14 @@ def geostatic(col: Column, load_steps: int = 4, tolerance: float = 1e-10, max_it
             factorizations += refactored
             delta = T @ delta
             alpha = 1.0
-            for _ in range(line_search + 1):
+            for trial in range(line_search + 1):
                 out_t, r_t = state_at(u + alpha * delta, u_start, stress_n, p_n, lam)
-                rn_t = float(np.linalg.norm(r_t))
-                if rn_t <= (1.0 - 1e-4 * alpha) * rn:
-                    break
+                rn_t = np.inf if out_t is None else float(np.linalg.norm(r_t))
+                if rn_t <= (1.0 - 1e-4 * alpha) * rn or trial == line_search:
+                    break                          # sufficient decrease, or the last (smallest) step
                 alpha *= 0.5
+            if out_t is None:                      # no admissible step: give up on this load step
+                break
             u, out, r, rn = u + alpha * delta, out_t, r_t, rn_t
             it += 1
             hist.append(rn / f_norm)
@@ -439,17 +457,25 @@ def geostatic(col: Column, load_steps: int = 4, tolerance: float = 1e-10, max_it
     fields = QuadratureFields(stress=stress, mean_stress=p, pore_pressure=pore, bulk=k, shear=g,
                               bulk_dynamic=kd, density=col.density, depth=depth, weights=disc.quad_weights)
     stack = disc.centre_stack()
-    z = depth[stack].ravel()
-    order = np.argsort(z, kind="stable")
+    z_all = depth[stack].ravel()
+    # average over quadrature points of the centre stack(s) at the same depth
+    levels, inverse = np.unique(np.round(z_all / col.height, 12), return_inverse=True)
+    inverse = inverse.ravel()
+    counts = np.bincount(inverse)
     vc = disc.vcomp
 
     def prof(a):
-        return np.asarray(a)[stack].ravel()[order]
+        return np.bincount(inverse, weights=np.asarray(a)[stack].ravel()) / counts
+
+    z_prof = prof(depth)
+    f_int = op.internal_force(stress)
+    on_base = (np.abs(disc.doflocs[disc.vert_axis]) < 1e-9 * col.height) & (disc.component_of == vc)
+    reaction = float(np.sum(f_int[on_base] - f_ext[on_base]))
 
     return GeostaticResult(
         column=col, converged=converged, newton_residuals=tuple(history), residual=float(rel),
         iterations=total_iter, factorizations=factorizations, wall_time=time.perf_counter() - t0,
-        depth=z[order], mean_stress=prof(p), vertical_stress=prof(-stress[vc, vc]),
+        depth=z_prof, base_reaction=reaction, mean_stress=prof(p), vertical_stress=prof(-stress[vc, vc]),
         horizontal_stress=prof(-stress[0, 0]), pore_pressure=prof(pore), bulk=prof(k), shear=prof(g),
         shear_speed=np.sqrt(prof(g) / col.density), p_speed=np.sqrt((prof(kd) + 4.0 * prof(g) / 3.0) / col.density),
         displacement=u, fields=fields)

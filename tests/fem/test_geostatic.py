@@ -1,0 +1,136 @@
+"""Geostatic Newton solve: equilibrium, K0, quadratic convergence, free-surface floor, effective stress."""
+
+import numpy as np
+import pytest
+
+import emt
+import fem
+
+POWER = fem.PowerLaw(shear_ref=50e6, poisson_ratio=0.25, pressure_ref=1e5, exponent=1 / 3)
+LINEAR = fem.ConstantLaw.from_young(young=80e6, poisson_ratio=0.3)
+#: Newton stops at ||R|| <= 1e-10 ||F||; stresses then match equilibrium to ~1e-12 of the base stress.
+#: 1e-9 leaves a margin for the condition number of these small meshes.
+STRESS_RTOL = 1e-9
+#: Quadratic convergence: r_{k+1} <= C r_k^2 in relative residuals; the observed C is about 1-2.
+QUADRATIC_BOUND = 10.0
+#: Below this relative residual the history is at round-off (observed floors 1e-13 to 2e-12 for these
+#: meshes) and says nothing about the rate.
+ROUNDOFF = 1e-11
+#: Start of the asymptotic regime: relative residual below 5 % (the line search is inactive from there on).
+NEAR = 0.05
+
+
+def element_means(s, values):
+    w = s.fields.weights
+    return np.sum(values * w, axis=1) / np.sum(w, axis=1)
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_vertical_stress_equals_integral_of_unit_weight(dim):
+    # weak equilibrium makes the element mean of sigma_v exact (exact solution linear in depth)
+    col = fem.Column(height=20.0, law=POWER, density=2000.0, dim=dim, elements=20 if dim < 3 else 8,
+                     surcharge=1e4, lateral_elements=2)
+    s = fem.geostatic(col)
+    vc = col.vertical_component
+    fe = element_means(s, -s.fields.stress[vc, vc])
+    exact = element_means(s, fem.exact.vertical_effective_stress(col, s.fields.depth))
+    assert s.converged
+    assert np.allclose(fe, exact, rtol=0, atol=STRESS_RTOL * exact.max())
+
+
+def test_vertical_effective_stress_below_water_table_uses_buoyant_weight():
+    col = fem.Column(height=20.0, law=POWER, density=2000.0, elements=20, order=2, surcharge=1e4,
+                     water_table=5.0)            # water table on an element boundary
+    s = fem.geostatic(col)
+    vc = col.vertical_component
+    fe = element_means(s, -s.fields.stress[vc, vc])
+    exact = element_means(s, fem.exact.vertical_effective_stress(col, s.fields.depth))
+    assert np.allclose(fe, exact, rtol=0, atol=STRESS_RTOL * exact.max())
+
+
+def test_pore_pressure_is_hydrostatic_below_water_table():
+    col = fem.Column(height=20.0, law=POWER, density=2000.0, elements=20, water_table=5.0)
+    s = fem.geostatic(col)
+    expected = fem.WATER_DENSITY * fem.STANDARD_GRAVITY * np.maximum(s.depth - 5.0, 0.0)
+    assert np.allclose(s.pore_pressure, expected, rtol=1e-14, atol=0)
+
+
+def test_saturated_bulk_modulus_is_gassmann_below_water_table():
+    fluid = fem.PoreFluid(bulk_modulus=2.25e9, density=1000.0, grain_bulk_modulus=36.6e9, solid_fraction=0.6)
+    col = fem.Column(height=20.0, law=POWER, density=2000.0, elements=20, water_table=5.0, fluid=fluid)
+    f = fem.geostatic(col).fields
+    below = f.depth > 5.0
+    ksat = emt.gassmann_bulk_modulus(f.bulk[below], 36.6e9, 2.25e9, 0.6)
+    assert np.allclose(f.bulk_dynamic[below], ksat, rtol=1e-14) and np.all(f.bulk_dynamic[~below] == f.bulk[~below])
+
+
+@pytest.mark.parametrize("dim", [1, 2])
+def test_linear_limit_lateral_stress_ratio_is_nu_over_one_minus_nu(dim):
+    col = fem.Column(height=20.0, law=LINEAR, density=2000.0, dim=dim, elements=10, lateral_elements=2)
+    s = fem.geostatic(col)
+    ratio = s.horizontal_stress / s.vertical_stress
+    assert np.allclose(ratio, fem.exact.lateral_stress_ratio(0.3), rtol=STRESS_RTOL)
+
+
+def test_newton_converges_quadratically_near_the_solution():
+    col = fem.Column(height=20.0, law=POWER, density=2000.0, elements=200)
+    r = np.array(fem.geostatic(col, load_steps=1).newton_residuals[0])
+    # "near the solution": residual below NEAR of the initial one, and above round-off
+    pairs = [(a, b) for a, b in zip(r[:-1], r[1:]) if a < NEAR and b > ROUNDOFF]
+    assert len(pairs) >= 2                     # enough iterates in the quadratic regime to judge
+    assert all(b / a**2 < QUADRATIC_BOUND for a, b in pairs)
+
+
+@pytest.mark.parametrize("surcharge", [1e4, 1e2, 1.0, 0.0])
+def test_solve_stays_stable_as_surcharge_goes_to_zero(surcharge):
+    col = fem.Column(height=20.0, law=POWER, density=2000.0, elements=50, surcharge=surcharge,
+                     min_confining_stress=1e3)
+    s = fem.geostatic(col)
+    exact = element_means(s, fem.exact.vertical_effective_stress(col, s.fields.depth))
+    assert s.converged
+    assert np.allclose(element_means(s, -s.fields.stress[1, 1]), exact, rtol=0, atol=STRESS_RTOL * exact.max())
+    assert np.all(s.shear >= POWER(1e3).shear * (1 - 1e-12))   # floor: stiffness never below G(p_min)
+
+
+def test_base_reaction_balances_weight_and_strip_load():
+    col = fem.Column(height=10.0, law=POWER, density=1800.0, dim=2, elements=8, width=20.0, lateral_elements=20,
+                     surcharge=5e4, surcharge_width=4.0, sides="rollers")
+    s = fem.geostatic(col, load_steps=2)
+    load = col.density * fem.STANDARD_GRAVITY * col.height * col.column_width + col.surcharge * 4.0
+    assert s.converged and np.isclose(s.base_reaction, load, rtol=STRESS_RTOL)
+
+
+def test_strip_edges_off_the_mesh_are_rejected():
+    with pytest.raises(ValueError, match="surcharge_width"):
+        fem.Column(height=10.0, law=POWER, density=1800.0, dim=2, elements=8, width=20.0, lateral_elements=16,
+                   surcharge=5e4, surcharge_width=4.0)
+
+
+def test_too_few_iterations_is_flagged_not_converged():
+    col = fem.Column(height=20.0, law=POWER, density=2000.0, elements=20)
+    s = fem.geostatic(col, load_steps=1, max_iterations=1)
+    assert not s.converged and s.residual > 1e-10
+
+
+class FakeLaw:
+    """The law protocol with nothing else: __call__ and derivative returning emt.Moduli."""
+
+    def __call__(self, pressure):
+        p = np.asarray(pressure, dtype=float)
+        return emt.Moduli(bulk=20.0 * p + 1e7, shear=15.0 * p + 6e6)
+
+    def derivative(self, pressure):
+        p = np.asarray(pressure, dtype=float)
+        return emt.Moduli(bulk=np.full_like(p, 20.0), shear=np.full_like(p, 15.0))
+
+
+def test_any_object_with_call_and_derivative_is_a_law():
+    col = fem.Column(height=20.0, law=FakeLaw(), density=2000.0, elements=20)
+    s = fem.geostatic(col)
+    assert s.converged and np.allclose(s.shear, 15.0 * s.mean_stress + 6e6, rtol=1e-14)
+
+
+def test_calibrated_emt_law_plugs_in():
+    law = emt.ElasticLaw.hertz_mindlin(emt.GLASS)
+    s = fem.geostatic(fem.Column(height=20.0, law=law, density=1600.0, elements=20, surcharge=1e4))
+    assert s.converged and np.allclose(s.shear, law(s.mean_stress).shear, rtol=1e-14)

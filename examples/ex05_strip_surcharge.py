@@ -25,8 +25,8 @@ class Example5Result:
     newton_residuals: tuple
     base_reaction: float           # total vertical base reaction per metre [N/m]
     applied_load: float            # weight + strip load per metre [N/m]
-    depth: np.ndarray              # depths under the strip centre [m]
-    excess_vertical_stress: np.ndarray   # sigma_v'(centre) - free-field sigma_v' [Pa]
+    depth: np.ndarray              # element mid-depths under the strip centre [m]
+    excess_vertical_stress: np.ndarray   # element-mean sigma_v' under the centre minus free field [Pa]
 
 
 def main(elements: int = 20, lateral_elements: int = 40, load_steps: int = 2) -> Example5Result:
@@ -35,13 +35,24 @@ def main(elements: int = 20, lateral_elements: int = 40, load_steps: int = 2) ->
                      lateral_elements=lateral_elements, surcharge=1e5, surcharge_width=4.0, sides="rollers")
     s = fem.geostatic(col, load_steps=load_steps)
     applied = col.density * fem.STANDARD_GRAVITY * col.height * col.column_width + col.surcharge * col.surcharge_width
-    free_field = fem.exact.vertical_effective_stress(col, s.depth) - col.surcharge  # self-weight only
+    # element means over the stack(s) under the centre line (Gauss-point stresses of bilinear elements
+    # oscillate within an element; their means do not)
+    f = s.fields
+    stack = col.discretization.centre_stack()
+    w = f.weights[stack]
+    mean = lambda a: np.sum(a[stack] * w, axis=1) / np.sum(w, axis=1)  # noqa: E731
+    z = mean(f.depth)
+    levels, inverse = np.unique(np.round(z, 9), return_inverse=True)
+    layer = lambda a: np.bincount(inverse.ravel(), weights=a) / np.bincount(inverse.ravel())  # noqa: E731
+    vc = col.vertical_component
+    sv = layer(mean(-f.stress[vc, vc]))
+    free_field = layer(mean(fem.exact.vertical_effective_stress(col, f.depth) - col.surcharge))   # self-weight only
     return Example5Result(converged=s.converged, newton_residuals=s.newton_residuals, base_reaction=s.base_reaction,
-                          applied_load=applied, depth=s.depth, excess_vertical_stress=s.vertical_stress - free_field)
+                          applied_load=applied, depth=layer(z), excess_vertical_stress=sv - free_field)
 
 
 if __name__ == "__main__":
     r = main()
     print("converged", r.converged, [len(h) for h in r.newton_residuals])
     print("base reaction / applied load - 1 =", r.base_reaction / r.applied_load - 1.0)
-    print("excess sigma_v' under the centre [kPa]:", np.round(r.excess_vertical_stress[::4] / 1e3, 2))
+    print("excess sigma_v' under the centre [kPa]:", np.round(r.excess_vertical_stress / 1e3, 2))

@@ -6,6 +6,14 @@ Run: ``python benchmarks/fem_column.py [--elements 500] [--lateral 50] [--order 
 
 from __future__ import annotations
 
+import os
+
+# One BLAS thread: the machine's 2 cores are shared by several processes and threaded BLAS inside ARPACK
+# and the time loop then thrashes (measured: 2x slower modes and waves). Set before numpy is imported;
+# an explicit environment setting wins.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
 import argparse
 import json
 import platform
@@ -52,6 +60,8 @@ def main(argv=None) -> dict:
                   "travel_time_relative_errors": [float(f"{e:.3e}") for e in w.relative_errors]},
         "total_s": round(s.wall_time + md.wall_time + w.wall_time, 3),
         "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine(),
+                    "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
+                    "load_average_1min": round(os.getloadavg()[0], 2),
                     "note": "2 shared cores (several engineers working at once)"},
     }
     print(json.dumps(out, indent=2))

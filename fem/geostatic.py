@@ -309,7 +309,7 @@ def _external_force(col: Column, disc: Discretization, body) -> np.ndarray:
 #: reaches only about 1e-13 (conditioning).
 LINEAR_TOLERANCE = 1e-10
 #: Inner GMRES iterations allowed with a stale LU factorisation before the tangent is refactorised.
-STALE_LU_ITERATIONS = 6
+STALE_LU_ITERATIONS = 12
 
 
 def _linear_solve(A, rhs, lu):

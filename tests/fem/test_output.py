@@ -51,3 +51,13 @@ def test_render_field_and_mode_shape_to_png(state, tmp_path):
 def test_render_rejects_unknown_field(state, tmp_path):
     with pytest.raises(ValueError, match="field"):
         fem.render_png(state, tmp_path / "x.png", field="temperature")
+
+
+def test_quadratic_elements_export_vertex_values(tmp_path):
+    col = fem.Column(height=10.0, law=LAW, density=2000.0, dim=2, elements=4, order=2, surcharge=1e4, lateral_elements=1)
+    s = fem.geostatic(col)
+    m = meshio.read(fem.export_vtu(s, tmp_path / "q2.vtu"))
+    disc = col.discretization
+    top = np.isclose(m.points[:, 1], 10.0)
+    uy_top = s.displacement[disc.basis.nodal_dofs[1]][top]
+    assert m.cells[0].type == "quad" and np.allclose(m.point_data["displacement"][top, 1], uy_top)

@@ -1,6 +1,7 @@
 """The accuracy-vs-time study returns rows over mesh, order and time step with fitted rates."""
 
 import numpy as np
+import pytest
 
 import fem
 
@@ -16,3 +17,12 @@ def test_small_accuracy_study_rows_and_rates():
     assert abs(r.frequency_rates[1] - P1_RATE) < RATE_TOL
     assert all(np.isfinite(row.travel_time_error) and row.wave_time > 0 for row in r.rows)
     assert "err f1" in r.table()
+
+
+@pytest.mark.slow
+def test_default_accuracy_study_rates():
+    r = fem.accuracy_study()
+    print(r.table())
+    assert abs(r.frequency_rates[1] - P1_RATE) < RATE_TOL
+    resolved = [row for row in r.rows if row.scheme == "central" and row.elements_per_wavelength > 10]
+    assert resolved and all(row.travel_time_error < 1e-2 for row in resolved)

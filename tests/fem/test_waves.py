@@ -82,3 +82,15 @@ def test_absorbing_base_removes_the_base_reflection():
 def test_pick_is_flagged_when_the_pulse_has_not_arrived(hertz_state):
     w = fem.propagate(hertz_state, fem.Ricker(frequency=80.0), [19.0], duration=0.05)
     assert not w.picked[0] and np.isnan(w.relative_errors[0])
+
+
+@pytest.mark.parametrize("kind", ["S", "P"])
+def test_plane_strain_column_reproduces_1d_arrivals(kind):
+    common = dict(height=20.0, law=POWER, density=2000.0, elements=200, order=1, surcharge=2e4)
+    one = fem.geostatic(fem.Column(dim=1, **common))
+    two = fem.geostatic(fem.Column(dim=2, lateral_elements=2, **common))
+    src = fem.Ricker(frequency=60.0)
+    a = fem.propagate(one, src, RECEIVERS, duration=0.25, kind=kind)
+    b = fem.propagate(two, src, RECEIVERS, duration=0.25, kind=kind, dt=a.dt)
+    # periodic sides: the 2D column moves as the 1D one, so the same discrete arrivals
+    assert np.allclose(b.arrival_times, a.arrival_times, rtol=1e-9)

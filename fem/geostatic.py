@@ -4,7 +4,7 @@ Formulation — incremental (hypoelastic), not hyperelastic, and why
 ------------------------------------------------------------------
 The law gives *tangent* moduli K(p), G(p) measured as small-strain stiffnesses of grain packs. A stored
 energy whose tangent equals an arbitrary pair K(p), G(p) at every stress state does not exist in general:
-hyperelastic pressure-dependent laws (Houlsby, Amorosi & Rojas 2005, Géotechnique 55(5), 383–392, eqs. 9–12)
+hyperelastic pressure-dependent laws (Houlsby, Amorosi & Rojas 2005, Géotechnique 55(5), 383–392)
 reproduce a prescribed G(p) only on the isotropic axis and couple volumetric and shear response off it
 (their tangent depends on the stress ratio q/p), and a constant-Poisson-ratio law with G ∝ p^n is not
 conservative (Zytynski, Randolph, Nova & Wroth 1978, Int. J. Numer. Anal. Meth. Geomech. 2, 87–93). Because
@@ -32,7 +32,11 @@ constant-K0 increments). Each increment is solved by Newton's method with the co
 
 (K' = dK/dp, G' = dG/dp from ``law.derivative``; non-symmetric) and a backtracking line search on the
 residual norm, so convergence is quadratic near the solution. Geometric (initial-stress) stiffness is
-neglected: small strain.
+neglected: small strain. The per-point equation for p_{n+1} has a solution when K'(p) |de_v| < 1 along
+the increment — always for power laws with exponent < 1; stiffer laws need more ``load_steps`` (a trial
+step without a solution is rejected by the line search). Linear solves: sparse LU (SuperLU,
+minimum-degree ordering), and GMRES preconditioned with the last LU while that converges within
+``STALE_LU_ITERATIONS`` (inexact Newton with forcing term ``LINEAR_TOLERANCE``).
 
 Effective stress (Terzaghi): below the water table the pore pressure is hydrostatic,
 u = rho_f g (depth - water_table); the solve is in effective stress with the buoyant unit weight
@@ -47,8 +51,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from skfem import BilinearForm, LinearForm
 
-from fem.column import STANDARD_GRAVITY, Column, Discretization, factorize
 import emt
+from fem.column import STANDARD_GRAVITY, Column, Discretization, factorize
 
 __all__ = ["geostatic", "GeostaticResult", "QuadratureFields", "tangent_moduli", "evaluate_law"]
 

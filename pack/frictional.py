@@ -54,6 +54,7 @@ import numba
 import numpy as np
 
 from emt import Grain, contact
+from pack.relax import CompressHistory, CompressProgress, CompressResult, FireSpec
 from pack.state import PackState, pair_constants
 
 __all__ = [
@@ -165,58 +166,31 @@ class FrictionalForces:
         return float(np.trace(self.stress) / 3.0)
 
 
-@dataclass(frozen=True)
-class FrictionalProgress:
-    """Progress record passed to the ``progress`` callback (same fields as ``pack.relax.CompressProgress``)."""
-
-    iteration: int
-    stage: str
-    residual: float
-    pressure: float
-    pressure_residual: float
-    solid_fraction: float
-    wall_time: float
+#: Progress record passed to ``progress`` and the convergence history: the frictionless core's types.
+FrictionalProgress = CompressProgress
+FrictionalHistory = CompressHistory
 
 
 @dataclass(frozen=True)
-class FrictionalHistory:
-    """Convergence history, one row per chunk of at most ``PROGRESS_EVERY`` steps (fields as
-    ``pack.relax.CompressHistory``)."""
+class FrictionalCompressResult(CompressResult):
+    """Outcome of :func:`compress_frictional`: a :class:`pack.relax.CompressResult` with friction fields.
 
-    iteration: np.ndarray
-    stage: tuple[str, ...]
-    residual: np.ndarray
-    pressure_residual: np.ndarray
-    wall_time: np.ndarray
-
-
-@dataclass(frozen=True)
-class FrictionalCompressResult:
-    """Outcome of :func:`compress_frictional`.
+    Inherited attributes (see ``CompressResult``): ``converged`` (both residuals below ``force_tol`` and
+    the pressure within ``pressure_tol``), ``pressure`` [Pa], ``solid_fraction`` [-], ``residual``
+    (max(|F_i|, |T_i|/r_i) over grains with contacts / mean normal force [-]), ``pressure_residual``
+    (|p - p_target| / p_target [-]), ``iterations`` (FIRE steps), ``newton_iterations`` (always 0: no
+    energy Hessian exists), ``rebuilds``, ``wall_time`` [s], ``state`` (``state.rotations`` holds the
+    accumulated rotations [rad], ``state.extra["tangential_springs"]`` the :class:`TangentialSprings`),
+    ``message`` ("converged", or why it stopped early: "max_iterations reached", "diverged"),
+    ``history``, ``target_stress`` (pressure * I [Pa]), ``method`` ("fire").
 
     Attributes
     ----------
-    state : PackState
-        Final pack; ``state.rotations`` holds accumulated rotations [rad] and
-        ``state.extra["tangential_springs"]`` the :class:`TangentialSprings`.
-    converged : bool
-        Both residuals below ``force_tol`` and the pressure within ``pressure_tol``.
-    pressure : float
-        Final mean stress [Pa].
-    solid_fraction : float
-        Final solid fraction [-].
-    residual : float
-        max(|F_i|, |T_i|/r_i) over grains with contacts, divided by the mean normal force [-].
     force_residual, torque_residual : float
         The two parts of ``residual`` [-].
-    pressure_residual : float
-        |p - p_target| / p_target [-].
-    iterations : int
-        FIRE steps taken.
-    rebuilds : int
-        Neighbour-list rebuilds.
-    wall_time : float
-        Wall-clock time of the call [s].
+    deviatoric_stress : float
+        Largest |eigenvalue| of the deviatoric contact stress divided by the pressure [-]: the barostat
+        controls the volume only, so this is the (finite-size) shear stress left in the pack.
     coordination : float
         Mechanical coordination Z = (2 C - N1) / (N - N0 - N1) (S4 eq. 33) [-].
     contacts : int
@@ -229,42 +203,19 @@ class FrictionalCompressResult:
         Requested pressure [Pa].
     protocol : str
         "frictional".
-    message : str
-        "converged", or why the run stopped early ("max_iterations reached", "diverged").
-    newton_iterations : int
-        Always 0 (no Newton stage; field shared with ``pack.relax.CompressResult``).
-    history : FrictionalHistory
-        Residuals along the run.
-    target_stress : ndarray, shape (3, 3)
-        pressure * I [Pa].
-    method : str
-        "fire".
     seed : int or None
         As passed (the protocol draws no random numbers).
     """
 
-    state: PackState
-    converged: bool
-    pressure: float
-    solid_fraction: float
-    residual: float
-    force_residual: float
-    torque_residual: float
-    pressure_residual: float
-    iterations: int
-    rebuilds: int
-    wall_time: float
-    coordination: float
-    contacts: int
-    sliding_fraction: float
-    friction: float
-    target_pressure: float
+    deviatoric_stress: float = float("nan")
+    force_residual: float = float("nan")
+    torque_residual: float = float("nan")
+    coordination: float = float("nan")
+    contacts: int = 0
+    sliding_fraction: float = float("nan")
+    friction: float = float("nan")
+    target_pressure: float = float("nan")
     protocol: str = "frictional"
-    message: str = ""
-    newton_iterations: int = 0
-    history: FrictionalHistory | None = field(default=None, repr=False)
-    target_stress: np.ndarray | None = field(default=None, repr=False)
-    method: str = "fire"
     seed: int | None = None
 
 
@@ -361,97 +312,23 @@ def tangential_spring_step(spring, increment, normal, tangential_stiffness, norm
 
 
 # --------------------------------------------------------------------------------------------------------
-# Neighbour list (cell list in fractional coordinates, Verlet skin)
-@numba.njit(cache=True)
-def _build_pairs(s, cell, radii, skin):
+# Neighbour list: engineer B's Verlet list (pack.neighbours), reduced to one image per pair. The cell must
+# be wider than twice the list reach (checked by the callers), so each pair has at most one image in
+# reach and the springs can be keyed by (i, j); the kernel then takes the minimum image.
+def _build_pairs(s, cell, radii, skin, material=None):
+    from pack.neighbours import build_neighbours
+
     n = s.shape[0]
-    rmax = 0.0
-    for a in range(n):
-        if radii[a] > rmax:
-            rmax = radii[a]
-    rc = 2.0 * rmax + skin
-    # perpendicular widths of the cell
-    vol = abs(np.linalg.det(cell))
-    widths = np.empty(3)
-    for k in range(3):
-        a1 = cell[(k + 1) % 3]
-        a2 = cell[(k + 2) % 3]
-        c = np.cross(a1, a2)
-        widths[k] = vol / np.sqrt(c[0] ** 2 + c[1] ** 2 + c[2] ** 2)
-    nc = np.empty(3, dtype=np.int64)
-    for k in range(3):
-        nc[k] = int(widths[k] / rc)
-    cap = 64
-    pi = np.empty(n * cap, dtype=np.int64)
-    pj = np.empty(n * cap, dtype=np.int64)
-    m = 0
-    if nc[0] < 3 or nc[1] < 3 or nc[2] < 3:
-        for a in range(n):
-            for b in range(a + 1, n):
-                d0 = s[b, 0] - s[a, 0]
-                d1 = s[b, 1] - s[a, 1]
-                d2 = s[b, 2] - s[a, 2]
-                d0 -= np.round(d0)
-                d1 -= np.round(d1)
-                d2 -= np.round(d2)
-                x = d0 * cell[0, 0] + d1 * cell[1, 0] + d2 * cell[2, 0]
-                y = d0 * cell[0, 1] + d1 * cell[1, 1] + d2 * cell[2, 1]
-                z = d0 * cell[0, 2] + d1 * cell[1, 2] + d2 * cell[2, 2]
-                lim = radii[a] + radii[b] + skin
-                if x * x + y * y + z * z < lim * lim:
-                    if m >= pi.shape[0]:
-                        pi = np.concatenate((pi, np.empty_like(pi)))
-                        pj = np.concatenate((pj, np.empty_like(pj)))
-                    pi[m] = a
-                    pj[m] = b
-                    m += 1
-        return pi[:m].copy(), pj[:m].copy()
-    ncell = nc[0] * nc[1] * nc[2]
-    head = -np.ones(ncell, dtype=np.int64)
-    nxt = -np.ones(n, dtype=np.int64)
-    cidx = np.empty((n, 3), dtype=np.int64)
-    for a in range(n):
-        for k in range(3):
-            f = s[a, k] - np.floor(s[a, k])
-            c = int(f * nc[k])
-            if c >= nc[k]:
-                c = nc[k] - 1
-            cidx[a, k] = c
-        lin = (cidx[a, 0] * nc[1] + cidx[a, 1]) * nc[2] + cidx[a, 2]
-        nxt[a] = head[lin]
-        head[lin] = a
-    for a in range(n):
-        for o0 in range(-1, 2):
-            for o1 in range(-1, 2):
-                for o2 in range(-1, 2):
-                    c0 = (cidx[a, 0] + o0) % nc[0]
-                    c1 = (cidx[a, 1] + o1) % nc[1]
-                    c2 = (cidx[a, 2] + o2) % nc[2]
-                    b = head[(c0 * nc[1] + c1) * nc[2] + c2]
-                    while b >= 0:
-                        if b > a:
-                            d0 = s[b, 0] - s[a, 0]
-                            d1 = s[b, 1] - s[a, 1]
-                            d2 = s[b, 2] - s[a, 2]
-                            d0 -= np.round(d0)
-                            d1 -= np.round(d1)
-                            d2 -= np.round(d2)
-                            x = d0 * cell[0, 0] + d1 * cell[1, 0] + d2 * cell[2, 0]
-                            y = d0 * cell[0, 1] + d1 * cell[1, 1] + d2 * cell[2, 1]
-                            z = d0 * cell[0, 2] + d1 * cell[1, 2] + d2 * cell[2, 2]
-                            lim = radii[a] + radii[b] + skin
-                            if x * x + y * y + z * z < lim * lim:
-                                if m >= pi.shape[0]:
-                                    pi = np.concatenate((pi, np.empty_like(pi)))
-                                    pj = np.concatenate((pj, np.empty_like(pj)))
-                                pi[m] = a
-                                pj[m] = b
-                                m += 1
-                        b = nxt[b]
-    # sort by key so that spring transfer and results are deterministic
-    key = pi[:m] * n + pj[:m]
+    reach = 2.0 * float(np.max(radii)) + float(skin)
+    widths = abs(np.linalg.det(cell)) / np.linalg.norm(np.cross(cell[[1, 2, 0]], cell[[2, 0, 1]]), axis=1)
+    if 2.0 * reach >= widths.min():
+        raise ValueError(f"cell width {widths.min()!r} m is too small for one periodic image per pair; "
+                         f"allowed: > 2 (2 r_max + skin) = {2.0 * reach!r} m")
+    material = np.zeros(n, dtype=np.int64) if material is None else material
+    nl, _ = build_neighbours(s, cell, radii, material, np.ones((int(np.max(material)) + 1,) * 2), float(skin))
+    key = nl.i * n + nl.j
     order = np.argsort(key, kind="mergesort")
-    return pi[:m][order].copy(), pj[:m][order].copy()
+    return np.ascontiguousarray(nl.i[order]), np.ascontiguousarray(nl.j[order])
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -774,17 +651,6 @@ def mechanical_coordination(n: int, i: np.ndarray, j: np.ndarray) -> float:
     return float((2 * len(i) - n1) / denominator) if denominator > 0 else 0.0
 
 
-@dataclass(frozen=True)
-class _FireParameters:
-    """FIRE constants (Bitzek et al. 2006, jax-md names); same meaning as ``pack.relax.FireSpec``."""
-
-    n_min: int = 5
-    f_inc: float = 1.1
-    f_dec: float = 0.5
-    alpha_start: float = 0.1
-    f_alpha: float = 0.99
-
-
 def _resolve_grains(state: PackState, grains) -> PackState:
     if grains is None:
         return state
@@ -905,7 +771,7 @@ def compress_frictional(
     method : {"fire", "auto"}
         Only FIRE: Newton steps need an energy Hessian, which history-dependent forces do not have.
     progress : callable, optional
-        Called with a :class:`FrictionalProgress` every ``PROGRESS_EVERY`` steps and at each rebuild.
+        Called with a ``pack.relax.CompressProgress`` every ``PROGRESS_EVERY`` steps and at each rebuild.
     target_stress : ndarray, shape (3, 3), optional
         Must be ``pressure * I`` if given (the barostat is isotropic).
     cell_dof : {"isotropic", "full"}
@@ -913,8 +779,8 @@ def compress_frictional(
         :func:`pack.compress` and treated as "isotropic" — the deviatoric stress is then not controlled
         but is only the finite-size noise of an isotropic random pack.
     fire : FireSpec-like, optional
-        Object with ``n_min, f_inc, f_dec, alpha_start, f_alpha`` (e.g. ``pack.relax.FireSpec``);
-        its reduced-unit time steps are not used here (the step is set by ``dt_factor``).
+        A ``pack.relax.FireSpec``: ``n_min, f_inc, f_dec, alpha_start, f_alpha`` are used; its
+        reduced-unit time steps and ``max_step`` are not (the step is set by ``dt_factor``).
     seed : int, optional
         Recorded in the result; the protocol itself is deterministic (no random numbers).
 
@@ -947,7 +813,7 @@ def compress_frictional(
                                                      pressure * np.eye(3), rtol=1e-12, atol=0.0):
         raise ValueError(f"target_stress = {target_stress!r} must be pressure * I: the frictional barostat is "
                          f"isotropic")
-    fire_spec = _FireParameters() if fire is None else fire
+    fire_spec = FireSpec() if fire is None else fire
     state = _resolve_grains(state, grains)
     n = state.n
     radii = np.ascontiguousarray(state.radii, dtype=float)
@@ -985,10 +851,6 @@ def compress_frictional(
     rows = []
     while True:
         cell = cell0 * np.exp(eps[0])
-        widths = abs(np.linalg.det(cell)) / np.linalg.norm(np.cross(cell[[1, 2, 0]], cell[[2, 0, 1]]), axis=1)
-        if 2.0 * (2.0 * radii.max() + skin) >= widths.min():
-            raise ValueError(f"cell width {widths.min()!r} m is too small for the minimum-image convention; "
-                             f"allowed: > 2 (2 r_max + skin) = {2.0 * (2.0 * radii.max() + skin)!r} m")
         if status != 2:  # first pass or a rebuild was requested
             s -= np.floor(s)
             if pi is not None:
@@ -1032,7 +894,11 @@ def compress_frictional(
     converged = status == 0
     message = {0: "converged", 2: "max_iterations reached", 3: "diverged (non-finite forces)"}[status]
     contacts = int(diag[4])
+    sigma = ff["stress"]
+    p_final = float(np.trace(sigma) / 3.0)
+    deviator = np.linalg.eigvalsh(sigma - p_final * np.eye(3))
     return FrictionalCompressResult(
+        deviatoric_stress=float(np.max(np.abs(deviator)) / p_final) if p_final > 0 else float("nan"),
         state=final,
         converged=converged,
         pressure=float(diag[3]),
@@ -1055,6 +921,8 @@ def compress_frictional(
                                   pressure_residual=np.array([r[2] for r in rows]),
                                   wall_time=np.array([r[3] for r in rows])),
         target_stress=float(pressure) * np.eye(3),
+        newton_iterations=0,
+        method="fire",
         seed=seed,
     )
 
@@ -1076,8 +944,18 @@ def _evaluate(state, pi, pj, springs, friction):
                                                        np.ascontiguousarray(e_star), np.ascontiguousarray(g_star),
                                                        np.ascontiguousarray(r_star), work, np.zeros((n, 3)),
                                                        float(friction), force, torque, ncontact, fn, sl)
-    return {"touching": fn > 0.0, "force": force, "torque": torque, "springs": work, "fn": fn,
-            "e_star": e_star, "g_star": g_star, "r_star": r_star, "s": s}
+    t = fn > 0.0
+    e = s[pj[t]] - s[pi[t]]
+    branch = (e - np.round(e)) @ cell
+    dist = np.linalg.norm(branch, axis=1)
+    normal = branch / dist[:, None] if len(dist) else np.zeros((0, 3))
+    overlap = state.radii[pi[t]] + state.radii[pj[t]] - dist
+    kt = contact.mindlin_stiffness(overlap, g_star[t], r_star[t])
+    ft = -kt[:, None] * work[t]
+    fj = fn[t][:, None] * normal + ft
+    stress = np.einsum("ca,cb->ab", fj, branch) / state.volume  # S4 eq. 22, compression positive
+    return {"touching": t, "force": force, "torque": torque, "springs": work, "fn": fn, "s": s,
+            "branch": branch, "normal": normal, "overlap": overlap, "kt": kt, "ft": ft, "stress": stress}
 
 
 def frictional_forces(state: PackState, friction: float | None = None) -> FrictionalForces:
@@ -1111,20 +989,9 @@ def frictional_forces(state: PackState, friction: float | None = None) -> Fricti
     springs = _transfer_springs(state.n, springs_in, pi, pj)
     ev = _evaluate(replace(state, positions=s @ cell), pi, pj, springs, friction)
     t = ev["touching"]
-    i, j = pi[t], pj[t]
-    e = ev["s"][j] - ev["s"][i]
-    e -= np.round(e)
-    branch = e @ cell
-    dist = np.linalg.norm(branch, axis=1)
-    normal = branch / dist[:, None] if len(dist) else np.zeros((0, 3))
-    overlap = radii[i] + radii[j] - dist
-    kt = contact.mindlin_stiffness(overlap, ev["g_star"][t], ev["r_star"][t])
-    ft = -kt[:, None] * ev["springs"][t]
-    fj = ev["fn"][t][:, None] * normal + ft
-    stress = np.einsum("ca,cb->ab", fj, branch) / state.volume
-    return FrictionalForces(i=i, j=j, branch=branch, normal=normal, overlap=overlap, normal_force=ev["fn"][t],
-                            tangential_force=ft, tangential_stiffness=kt, net_force=ev["force"],
-                            net_torque=ev["torque"], stress=stress)
+    return FrictionalForces(i=pi[t], j=pj[t], branch=ev["branch"], normal=ev["normal"], overlap=ev["overlap"],
+                            normal_force=ev["fn"][t], tangential_force=ev["ft"], tangential_stiffness=ev["kt"],
+                            net_force=ev["force"], net_torque=ev["torque"], stress=ev["stress"])
 
 
 def advance(

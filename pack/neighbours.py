@@ -185,7 +185,9 @@ def _pair_constants(i, j, material, radii, e_table, e_out, r_out):
 def build_neighbours(
     s: np.ndarray, cell: np.ndarray, radii: np.ndarray, material: np.ndarray, e_table: np.ndarray, skin: float
 ) -> tuple[NeighbourList, np.ndarray]:
-    """Build a neighbour list; returns it and the WRAPPED fractional coordinates it refers to.
+    """Build a neighbour list for fractional coordinates ``s`` (any images; shifts refer to them as given).
+
+    Returns the list and ``s`` itself (as a contiguous float array).
 
     Parameters
     ----------
@@ -202,8 +204,11 @@ def build_neighbours(
     skin : float
         Verlet skin [m], >= 0.
     """
-    s = np.ascontiguousarray(s - np.floor(s), dtype=float)
-    s[s >= 1.0] = 0.0
+    s = np.ascontiguousarray(s, dtype=float)
+    k = np.floor(s)
+    s_w = np.ascontiguousarray(s - k)
+    s_w[s_w >= 1.0] = 0.0
+    k = s - s_w  # integer-valued image offsets of the input coordinates
     cell = np.ascontiguousarray(cell, dtype=float)
     radii = np.ascontiguousarray(radii, dtype=float)
     reach = 2.0 * float(np.max(radii)) + float(skin)
@@ -213,14 +218,16 @@ def build_neighbours(
     dummy_n = np.zeros((0, 3))
     binned = bool(np.all(nb >= 3))
     if binned:
-        m = _binned_pairs(s, cell, radii, float(skin), nb, False, dummy_i, dummy_i, dummy_n)
+        m = _binned_pairs(s_w, cell, radii, float(skin), nb, False, dummy_i, dummy_i, dummy_n)
         out_i, out_j, out_n = np.empty(m, np.int64), np.empty(m, np.int64), np.empty((m, 3))
-        _binned_pairs(s, cell, radii, float(skin), nb, True, out_i, out_j, out_n)
+        _binned_pairs(s_w, cell, radii, float(skin), nb, True, out_i, out_j, out_n)
     else:
         span = reach / widths
-        m = _all_pairs(s, cell, radii, float(skin), span, False, dummy_i, dummy_i, dummy_n)
+        m = _all_pairs(s_w, cell, radii, float(skin), span, False, dummy_i, dummy_i, dummy_n)
         out_i, out_j, out_n = np.empty(m, np.int64), np.empty(m, np.int64), np.empty((m, 3))
-        _all_pairs(s, cell, radii, float(skin), span, True, out_i, out_j, out_n)
+        _all_pairs(s_w, cell, radii, float(skin), span, True, out_i, out_j, out_n)
+    # shifts relative to the caller's (unwrapped) coordinates: d = s_j - s_i + n + k_i - k_j
+    out_n += k[out_i] - k[out_j]
     e_out, r_out = np.empty(m), np.empty(m)
     _pair_constants(out_i, out_j, np.ascontiguousarray(material, dtype=np.int64), radii, e_table, e_out, r_out)
     nl = NeighbourList(

@@ -154,8 +154,21 @@ HISTORY_EVERY = 50
 NEWTON_SWITCH = 1e-2
 #: ... and each failed Newton attempt divides the threshold by this factor.
 NEWTON_SWITCH_FACTOR = 10.0
+#: Newton gives up when the residual has not halved for this many steps.
+NEWTON_PATIENCE = 6
+#: Step factor for rattler coordinates in the Newton stage (see _newton).
+RATTLER_STEP_FACTOR = 1.5
 #: Newton steps per attempt.
 NEWTON_MAX_STEPS = 40
+#: Diagonal (per-grain stiffness) preconditioning of L-BFGS: off — measured slower near jamming
+#: (N = 1000 glass at 100 kPa: 77 000 vs 28 500 iterations), as it speeds up the compaction creep.
+LBFGS_PRECONDITION = False
+#: Floor of the L-BFGS diagonal preconditioner's stiffness, relative to the median grain stiffness.
+PRECOND_FLOOR = 1e-2
+#: L-BFGS memory (pairs).
+LBFGS_MEMORY = 10
+#: Largest L-BFGS step of any reduced coordinate, as a fraction of the smallest radius.
+LBFGS_MAX_STEP = 0.1
 #: Verlet skin as a fraction of the mean diameter.
 SKIN_FRACTION = 0.2
 
@@ -352,20 +365,25 @@ def compress(
         )
     if protocol != "frictionless":
         raise ValueError(f"protocol = {protocol!r} is not one of 'frictionless', 'frictional'")
-    if method not in ("auto", "fire", "fire+newton"):
-        raise ValueError(f"method = {method!r} is not one of 'auto', 'fire', 'fire+newton'")
+    if method not in ("auto", "fire", "fire+newton", "lbfgs+newton"):
+        raise ValueError(f"method = {method!r} is not one of 'auto', 'fire', 'fire+newton', 'lbfgs+newton'")
     if tangential:
         raise ValueError("tangential = True needs protocol='frictional' (frictionless packs carry 3 dof per grain)")
     cell_basis(cell_dof)  # validates the name
-    use_newton = method in ("auto", "fire+newton")
+    isotropic = bool(np.allclose(st, st[0, 0] * np.eye(3)))
+    if method == "auto":
+        method = "lbfgs+newton" if isotropic else "fire+newton"
+    if method == "lbfgs+newton" and not isotropic:
+        raise ValueError("method = 'lbfgs+newton' needs an isotropic target (H = U + pV); use 'fire+newton'")
     t0 = time.perf_counter()
     dbar = float(2.0 * np.mean(p.radii))
     sysm = _System(p, mats, st, cell_dof, SKIN_FRACTION * dbar)
-    return _run(p, sysm, fire, force_tol, pressure_tol, int(max_iterations), use_newton, progress, t0,
-                "fire+newton" if use_newton else "fire")
+    return _run(p, sysm, fire, force_tol, pressure_tol, int(max_iterations), method, progress, t0)
 
 
-def _run(p, sysm: _System, fire: FireSpec, force_tol, pressure_tol, max_iterations, use_newton, progress, t0, method):
+def _run(p, sysm: _System, fire: FireSpec, force_tol, pressure_tol, max_iterations, method, progress, t0):
+    use_newton = method in ("fire+newton", "lbfgs+newton")
+    use_lbfgs = method == "lbfgs+newton"
     n = len(sysm.radii)
     dbar = float(2.0 * np.mean(sysm.radii))
     f0 = sysm.p_t * dbar * dbar
@@ -394,7 +412,15 @@ def _run(p, sysm: _System, fire: FireSpec, force_tol, pressure_tol, max_iteratio
     converged = False
     ev = sysm.evaluate()
     res = float("inf")
+    run_lbfgs = use_lbfgs
     while True:
+        if run_lbfgs and it < max_iterations:
+            run_lbfgs = False
+            k, ev, status = _lbfgs(sysm, force_tol, pressure_tol, max_iterations - it, L, record, it, switch)
+            it += k
+            if status == "stalled":
+                v[:] = 0.0  # FIRE takes over from here
+                dt, alpha, n_pos = fire.dt_start, fire.alpha_start, 0
         # ---- convergence check
         pres = sysm.pressure_residual(ev)
         quick = sysm.quick_residual(ev)
@@ -425,6 +451,7 @@ def _run(p, sysm: _System, fire: FireSpec, force_tol, pressure_tol, max_iteratio
                 message = f"converged after {it} iterations ({newton_its} Newton)"
                 break
             switch /= NEWTON_SWITCH_FACTOR
+            run_lbfgs = use_lbfgs
             v[:] = 0.0
             dt = fire.dt_start
             alpha = fire.alpha_start
@@ -478,6 +505,121 @@ def _run(p, sysm: _System, fire: FireSpec, force_tol, pressure_tol, max_iteratio
     )
 
 
+def _lbfgs(sysm: _System, force_tol, pressure_tol, budget, L, record, it0, switch):
+    """L-BFGS on the scaled enthalpy H = U + pV (pressure targets). Returns (iterations, evaluation, status).
+
+    Nocedal & Wright, Numerical Optimization (2nd ed. 2006), Algorithm 7.4 (two-loop recursion) with an
+    Armijo backtracking line search (Algorithm 3.1). Variables are increments in the reduced units of
+    the module docstring (positions / d, cell strain L / d), re-referenced after every step, so the
+    memory pairs are built in the (slowly) moving frame. Steps are capped at ``fire.max_step``-like
+    ``LBFGS_MAX_STEP`` (fraction of the smallest radius) per coordinate.
+
+    status: "converged", "handover" (residual below ``switch``: Newton should finish), "stalled" or "budget".
+    """
+    n = len(sysm.radii)
+    ncell = sysm.basis.shape[0]
+    dbar = float(2.0 * np.mean(sysm.radii))
+    f0 = sysm.p_t * dbar * dbar
+    e_scale = f0 * dbar
+    cap = LBFGS_MAX_STEP * float(np.min(sysm.radii)) / dbar
+    ev = sysm.evaluate()
+
+    def grad(e_):
+        g = np.empty(3 * n + ncell)
+        g[: 3 * n] = -e_.forces.ravel() / f0
+        if ncell:
+            g[3 * n:] = -sysm.cell_force(e_) / (L * f0)
+        return g
+
+    g = grad(ev)
+    ones = np.ones_like(g)
+    mem_s, mem_y, mem_rho = [], [], []
+    status = "budget"
+    k = 0
+    while k < budget:
+        # two-loop recursion
+        q = g.copy()
+        alphas = []
+        for s_, y_, rho in zip(reversed(mem_s), reversed(mem_y), reversed(mem_rho)):
+            a = rho * (s_ @ q)
+            alphas.append(a)
+            q -= a * y_
+        # diagonal preconditioner H0 = gamma D, D = 1 / (per-coordinate stiffness bound)
+        dinv = _diag_precond(sysm, ev, n, ncell, L, dbar, f0) if LBFGS_PRECONDITION else ones
+        if mem_s:
+            gamma = (mem_s[-1] @ mem_y[-1]) / (mem_y[-1] @ (dinv * mem_y[-1]))
+        else:
+            gamma = cap / max(float(np.abs(dinv * g).max()), 1e-300)
+        r = gamma * dinv * q
+        for (s_, y_, rho), a in zip(zip(mem_s, mem_y, mem_rho), reversed(alphas)):
+            b = rho * (y_ @ r)
+            r += (a - b) * s_
+        p = -r
+        slope = float(g @ p)
+        if not slope < 0:  # not a descent direction: restart memory with steepest descent
+            mem_s, mem_y, mem_rho = [], [], []
+            p = -g * (cap / max(float(np.abs(g).max()), 1e-300))
+            slope = float(g @ p)
+        biggest = float(np.abs(p).max())
+        if biggest > cap:
+            p *= cap / biggest
+            slope *= cap / biggest
+        step = 1.0
+        u_old, v_old = ev.energy, sysm.volume
+        accepted = False
+        for _ls in range(30):
+            s_old, cell_old, nl_old = sysm.s.copy(), sysm.cell.copy(), sysm.nl
+            _apply(sysm, step * p, n, ncell, dbar, L)
+            sysm.maybe_rebuild()
+            ev_new = sysm.evaluate()
+            dh = ((ev_new.energy - u_old) + sysm.p_t * (sysm.volume - v_old)) / e_scale
+            if np.isfinite(dh) and dh <= 1e-4 * step * slope:
+                accepted = True
+                break
+            sysm.s, sysm.cell, sysm.nl = s_old, cell_old, nl_old
+            step *= 0.5
+        k += 1
+        if not accepted:
+            status = "stalled"
+            break
+        g_new = grad(ev_new)
+        s_vec = step * p
+        y_vec = g_new - g
+        sy = float(s_vec @ y_vec)
+        if sy > 1e-12 * float(y_vec @ y_vec) and sy > 0:
+            mem_s.append(s_vec); mem_y.append(y_vec); mem_rho.append(1.0 / sy)
+            if len(mem_s) > LBFGS_MEMORY:
+                mem_s.pop(0); mem_y.pop(0); mem_rho.pop(0)
+        ev, g = ev_new, g_new
+        pres = sysm.pressure_residual(ev)
+        quick = sysm.quick_residual(ev)
+        near = quick <= switch and pres <= 10 * switch
+        if k % HISTORY_EVERY == 0 or near or quick <= force_tol:
+            res, _ = sysm.residual(ev)
+            record(it0 + k, "lbfgs", res, ev)
+            if res <= force_tol and pres <= pressure_tol:
+                status = "converged"
+                break
+            if near:
+                status = "handover"
+                break
+    return k, ev, status
+
+def _diag_precond(sysm: _System, ev: ForceEval, n: int, ncell: int, L: float, dbar: float, f0: float) -> np.ndarray:
+    """Inverse of a per-coordinate stiffness (sum of contact k_n of the grain; Gershgorin-like for the
+    cell), in reduced units, floored at ``PRECOND_FLOOR`` of the median so free grains stay finite."""
+    k = ev.stiffness_sum * dbar / f0
+    pos = k[k > 0]
+    floor = PRECOND_FLOOR * (float(np.median(pos)) if pos.size else 1.0)
+    kk = np.maximum(k, floor)
+    out = np.empty(3 * n + ncell)
+    out[: 3 * n] = np.repeat(1.0 / kk, 3)
+    if ncell:
+        kc = max(ev.cell_stiffness / (3.0 * L * L) * dbar / f0, floor)
+        out[3 * n:] = 1.0 / kc
+    return out
+
+
 def _apply(sysm: _System, step: np.ndarray, n: int, ncell: int, dbar: float, L: float):
     dx = step[: 3 * n].reshape(n, 3) * dbar
     de = step[3 * n:] * dbar / L if ncell else None
@@ -499,6 +641,7 @@ def _newton(sysm: _System, force_tol, pressure_tol, budget, L, record, it0):
     mu = 0.0
     steps = 0
     rmin = float(np.min(sysm.radii))
+    best = (float("inf"), 0)
     while steps < min(budget, NEWTON_MAX_STEPS):
         i, j, _, _, _, _ = sysm.contacts()
         ratt, _ = rattlers(n, i, j)
@@ -540,6 +683,10 @@ def _newton(sysm: _System, force_tol, pressure_tol, budget, L, record, it0):
                 dx_free = step[:nf].reshape(-1, 3)
             dx = np.zeros((n, 3))
             dx[free] = dx_free
+            # rattler contacts close like delta^(3/2): Newton leaves delta/3 each step; the modified
+            # Newton step for a root of multiplicity 3/2 (factor 3/2) removes it in one (Ralston &
+            # Rabinowitz, A First Course in Numerical Analysis, 2nd ed., Sec. 8.6)
+            dx[ratt] *= RATTLER_STEP_FACTOR
             de = step[nf:] / L if ncell else None
             s_old, cell_old, nl_old = sysm.s.copy(), sysm.cell.copy(), sysm.nl
             sysm.move(dx, de)
@@ -561,6 +708,10 @@ def _newton(sysm: _System, force_tol, pressure_tol, budget, L, record, it0):
         record(it0 + steps, "newton", res, ev)
         if not accepted:
             return False, steps, ev
+        if res < 0.5 * best[0]:
+            best = (res, steps)
+        elif steps - best[1] >= NEWTON_PATIENCE:
+            return False, steps, ev  # not converging (contact network still changing): hand back
         if res <= force_tol and sysm.pressure_residual(ev) <= pressure_tol:
             return True, steps, ev
     return False, steps, ev

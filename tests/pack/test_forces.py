@@ -1,0 +1,180 @@
+"""Hertz forces, energy, stress and the enthalpy Hessian of pack.forces (finite-difference checks)."""
+
+import numpy as np
+import pytest
+
+import emt
+from emt import contact
+from pack.forces import cell_basis, cell_gradient, enthalpy_hessian, evaluate
+from pack.neighbours import build_neighbours, material_tables
+from pack.state import PackState
+
+#: Two-sphere force vs emt.contact.hertz_force: same formula, only the separation's round-off differs.
+ROUNDOFF = 1e-12
+#: Central differences with step h have error O(h^2 U'''); h = 1e-4 of the overlap gives ~1e-7 relative.
+FD_REL = 1e-5
+SEED = 7
+
+
+def _two_spheres(overlap, r1=0.5e-3, r2=0.4e-3, grains=(emt.GLASS,), material=(0, 0)):
+    box = 10e-3
+    cell = np.eye(3) * box
+    x = np.array([[1e-3, 2e-3, 3e-3], [1e-3, 2e-3, 3e-3]])
+    direction = np.array([1.0, 2.0, -0.5]) / np.linalg.norm([1.0, 2.0, -0.5])
+    x[1] += (r1 + r2 - overlap) * direction
+    return PackState(cell=cell, positions=x, radii=np.array([r1, r2]), material=np.array(material), grains=grains), direction
+
+
+def _setup(state, skin=0.0):
+    e_table, _ = material_tables(state.grains)
+    s = state.positions @ np.linalg.inv(state.cell)
+    nl, s = build_neighbours(s, state.cell, state.radii, state.material, e_table, skin)
+    return s, nl
+
+
+def test_two_spheres_force_is_emt_hertz_force():
+    overlap = 2e-6
+    st, direction = _two_spheres(overlap, grains=(emt.GLASS, emt.QUARTZ), material=(0, 1))
+    s, nl = _setup(st)
+    ev = evaluate(s, st.cell, nl, st.radii)
+    e_star = contact.effective_young_modulus(emt.GLASS.shear_modulus, emt.GLASS.poisson_ratio,
+                                             emt.QUARTZ.shear_modulus, emt.QUARTZ.poisson_ratio)
+    r_star = contact.effective_radius(0.5e-3, 0.4e-3)
+    expected = contact.hertz_force(overlap, e_star, r_star)
+    assert ev.n_contacts == 1
+    np.testing.assert_allclose(ev.forces[1], expected * direction, rtol=ROUNDOFF * 1e3, atol=0)
+    np.testing.assert_allclose(ev.forces[0], -ev.forces[1], rtol=0, atol=ROUNDOFF * expected)
+    assert abs(np.linalg.norm(ev.forces[1]) - expected) <= 1e3 * ROUNDOFF * expected  # separation round-off
+
+
+def test_two_spheres_energy_is_emt_hertz_energy():
+    overlap = 2e-6
+    st, _ = _two_spheres(overlap)
+    s, nl = _setup(st)
+    ev = evaluate(s, st.cell, nl, st.radii)
+    e_star = contact.effective_young_modulus(29e9, 0.2, 29e9, 0.2)
+    expected = contact.hertz_energy(overlap, e_star, contact.effective_radius(0.5e-3, 0.4e-3))
+    assert ev.energy == pytest.approx(expected, rel=1e-9)
+
+
+def test_separated_spheres_have_no_force():
+    st, _ = _two_spheres(-1e-6)
+    s, nl = _setup(st, skin=1e-4)
+    ev = evaluate(s, st.cell, nl, st.radii)
+    assert ev.n_contacts == 0 and np.all(ev.forces == 0) and ev.energy == 0.0
+
+
+def _dense_state(seed=SEED, n=30):
+    rng = np.random.default_rng(seed)
+    radii = rng.uniform(0.45e-3, 0.55e-3, n)
+    side = (np.sum(4 / 3 * np.pi * radii**3) / 0.7) ** (1 / 3)
+    cell = np.array([[side, 0, 0], [0.1 * side, side, 0], [0.05 * side, -0.08 * side, side]])
+    x = rng.uniform(0, 1, (n, 3)) @ cell
+    return PackState(cell=cell, positions=x, radii=radii, material=np.zeros(n, int), grains=(emt.GLASS,))
+
+
+def _energy_at(state, x, strain, basis, pressure):
+    f = np.eye(3) + np.einsum("m,mab->ab", strain, basis)
+    cell = state.cell @ f.T
+    st = PackState(cell=cell, positions=x @ f.T, radii=state.radii, material=state.material, grains=state.grains)
+    s, nl = _setup(st)
+    return evaluate(s, cell, nl, st.radii).energy + pressure * abs(np.linalg.det(cell))
+
+
+def test_forces_are_minus_energy_gradient():
+    st = _dense_state()
+    s, nl = _setup(st)
+    ev = evaluate(s, st.cell, nl, st.radii)
+    basis = cell_basis("fixed")
+    x0 = s @ st.cell
+    k = int(np.argmax(ev.contacts_per_grain))
+    h = 1e-9
+    for a in range(3):
+        xp, xm = x0.copy(), x0.copy()
+        xp[k, a] += h
+        xm[k, a] -= h
+        fd = -(_energy_at(st, xp, np.zeros(0), basis, 0.0) - _energy_at(st, xm, np.zeros(0), basis, 0.0)) / (2 * h)
+        assert fd == pytest.approx(ev.forces[k, a], rel=FD_REL, abs=FD_REL * np.abs(ev.forces).max())
+
+
+def test_cell_gradient_is_enthalpy_derivative():
+    st = _dense_state()
+    s, nl = _setup(st)
+    ev = evaluate(s, st.cell, nl, st.radii)
+    basis = cell_basis("full")
+    pressure = 1e6
+    x0 = s @ st.cell
+    grad = cell_gradient(ev.virial, st.volume, pressure * np.eye(3), basis)
+    h = 1e-7
+    for m in range(6):
+        e = np.zeros(6)
+        e[m] = h
+        fd = (_energy_at(st, x0, e, basis, pressure) - _energy_at(st, x0, -e, basis, pressure)) / (2 * h)
+        assert fd == pytest.approx(grad[m], rel=FD_REL, abs=FD_REL * np.abs(grad).max())
+
+
+def _gradient_at(state, x, strain, basis, pressure):
+    """Analytic enthalpy gradient in (X, e) at deformation F = I + e.B applied to reference X."""
+    f = np.eye(3) + np.einsum("m,mab->ab", strain, basis)
+    cell = state.cell @ f.T
+    st = PackState(cell=cell, positions=x @ f.T, radii=state.radii, material=state.material, grains=state.grains)
+    s, nl = _setup(st)
+    ev = evaluate(s, cell, nl, st.radii)
+    gx = -(ev.forces @ f)  # dH/dX = F^T dU/dx
+    ge = cell_gradient(ev.virial, abs(np.linalg.det(cell)), pressure * np.eye(3), basis, deformation=f)
+    return np.concatenate([gx.ravel(), ge])
+
+
+@pytest.mark.parametrize("kind", ["isotropic", "axes", "full"])
+def test_hessian_is_gradient_derivative(kind):
+    st = _dense_state(n=20)
+    s, nl = _setup(st)
+    basis = cell_basis(kind)
+    pressure = 1e6
+    n = st.n
+    hmat, _ = enthalpy_hessian(s, st.cell, nl, st.radii, np.ones(n, bool), basis, pressure * np.eye(3))
+    hmat = hmat.toarray()
+    x0 = s @ st.cell
+    ncell = basis.shape[0]
+    hx, he = 1e-10, 1e-8
+    fd = np.zeros_like(hmat)
+    for col in range(3 * n + ncell):
+        xp, xm = x0.copy(), x0.copy()
+        ep, em = np.zeros(ncell), np.zeros(ncell)
+        if col < 3 * n:
+            xp[col // 3, col % 3] += hx
+            xm[col // 3, col % 3] -= hx
+            step = hx
+        else:
+            ep[col - 3 * n] += he
+            em[col - 3 * n] -= he
+            step = he
+        fd[:, col] = (_gradient_at(st, xp, ep, basis, pressure) - _gradient_at(st, xm, em, basis, pressure)) / (2 * step)
+    scale = np.abs(hmat).max()
+    # position block and its coupling; the strain block's scale differs, compare relative to its own size
+    np.testing.assert_allclose(hmat[: 3 * n, : 3 * n], fd[: 3 * n, : 3 * n], rtol=0, atol=FD_REL * scale)
+    np.testing.assert_allclose(hmat[: 3 * n, 3 * n:], fd[: 3 * n, 3 * n:], rtol=0,
+                               atol=FD_REL * np.abs(hmat[: 3 * n, 3 * n:]).max())
+    np.testing.assert_allclose(hmat[3 * n:, 3 * n:], fd[3 * n:, 3 * n:], rtol=0,
+                               atol=FD_REL * np.abs(hmat[3 * n:, 3 * n:]).max())
+
+
+def test_hessian_is_symmetric():
+    st = _dense_state(n=40)
+    s, nl = _setup(st)
+    hmat, _ = enthalpy_hessian(s, st.cell, nl, st.radii, np.ones(st.n, bool), cell_basis("full"), 1e6 * np.eye(3))
+    assert abs(hmat - hmat.T).max() <= 1e-12 * abs(hmat).max()
+
+
+def test_virial_stress_matches_contact_sum():
+    """sigma = (1/V) sum f n (x) l (S4 eq. 22) from the kernel equals the same sum over find_contacts."""
+    from pack.state import contact_stiffness, find_contacts
+
+    st = _dense_state()
+    s, nl = _setup(st)
+    ev = evaluate(s, st.cell, nl, st.radii)
+    c = find_contacts(st)
+    fn, _, _ = contact_stiffness(st, c)
+    ref = np.einsum("c,ca,cb->ab", fn, c.normal, c.branch)
+    np.testing.assert_allclose(ev.virial, ref, rtol=1e-10, atol=1e-12 * np.abs(ref).max())
+    assert ev.n_contacts == c.count

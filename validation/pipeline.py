@@ -59,12 +59,28 @@ DIGBY_BOND_RATIO = 0.5
 limits [-]."""
 
 
+REFERENCE_REFINEMENT = 4
+"""Mesh refinement (with quadratic elements) of the reference column whose modal frequencies the scene's
+column is compared with."""
+
+
 class Unavailable(RuntimeError):
     """A kernel this stage needs does not exist (yet) in the installed packages."""
 
 
 def _need(module, name: str):
+    """``module.name`` or, when the package does not export it yet, ``module.name.name`` from its submodule
+    of the same name (e.g. ``pack.moduli.moduli``); raises :class:`Unavailable` when neither exists."""
+    import importlib
+    import types
+
     fn = getattr(module, name, None)
+    if fn is None or isinstance(fn, types.ModuleType):
+        try:
+            sub = fn if isinstance(fn, types.ModuleType) else importlib.import_module(f"{module.__name__}.{name}")
+            fn = getattr(sub, name, None)
+        except ImportError:
+            fn = None
     if fn is None:
         raise Unavailable(f"{module.__name__}.{name} is not available yet")
     return fn
@@ -361,11 +377,17 @@ def run_pack_case(case: PackCase) -> PackCaseResult:
         t = time.perf_counter()
         grains = grain if po["hydrate_fraction"] is None else (grain, emt.HYDRATE)
         friction = po["friction"] if case.protocol == "frictional" else None
-        comp = _call(
-            _need(pack, "compress"), state, grains=grains, pressure=case.pressure + po["pressure_shift"],
-            protocol=case.protocol, force_tol=po["force_tol"], max_iterations=po["max_iterations"],
-            optional={"friction": (friction, None)} if friction is not None else None,
-        )
+        target = case.pressure + po["pressure_shift"]
+        if case.protocol == "frictional" and hasattr(pack, "compress_frictional"):
+            # direct call: pack.compress's frictional dispatch forwards frictionless-only keywords
+            comp = pack.compress_frictional(state, grains=grains, pressure=target, friction=friction,
+                                            force_tol=po["force_tol"], max_iterations=po["max_iterations"])
+        else:
+            comp = _call(
+                _need(pack, "compress"), state, grains=grains, pressure=target, protocol=case.protocol,
+                force_tol=po["force_tol"], max_iterations=po["max_iterations"],
+                optional={"friction": (friction, None)} if friction is not None else None,
+            )
         times["compress"] = time.perf_counter() - t
         out = dict(
             base,
@@ -392,15 +414,22 @@ def run_pack_case(case: PackCase) -> PackCaseResult:
 
         t = time.perf_counter()
         try:
+            probe_friction = friction if mo["method"] == "strain-probe" else None
             m = _call(
                 _need(pack, "moduli"), comp.state, method=mo["method"], tangential=mo["tangential"], strain=mo["strain"],
-                optional={"geometric_stiffness": (mo["geometric_stiffness"], False)},
+                optional={"geometric_stiffness": (mo["geometric_stiffness"], False), "friction": (probe_friction, None)},
             )
             C = np.asarray(m.stiffness, dtype=float)
             out.update(bulk=float(m.bulk), shear=float(m.shear), stiffness=tuple(map(tuple, C.tolist())),
                        dof_per_grain=6 if mo["tangential"] else 3)
-            if getattr(m, "affine", None) is not None:
+            aff = getattr(m, "affine_isotropic", None)
+            if aff is not None:
+                out["affine_bulk"], out["affine_shear"] = float(aff.hill.bulk), float(aff.hill.shear)
+            elif getattr(m, "affine", None) is not None:
                 out["affine_bulk"], out["affine_shear"] = _isotropic(np.asarray(m.affine, dtype=float))
+            if not bool(getattr(m, "converged", True)):
+                status = "not-converged"
+                message = (message + "; " if message else "") + f"moduli did not converge (residual {getattr(m, 'residual', float('nan')):.3e})"
         except Unavailable as exc:
             message = (message + "; " if message else "") + str(exc)
             status = "partial" if status == "ok" else status
@@ -525,8 +554,13 @@ class ColumnResult:
 def column_kwargs(scene: Scene, options: Options) -> dict:
     """Keyword arguments of ``fem.Column`` resolved from the scene's effects and knobs."""
     c, co = scene.column, options.column
+    water_table = co.water_table
+    if water_table is not None and water_table >= c.height:
+        # a water table at or below the base puts no pore water in the column: u(z) = rho_w g max(z - z_w, 0)
+        # is zero for every z <= H, exactly as with the table at the base (fem.Column's allowed maximum)
+        water_table = c.height
     return dict(height=c.height, density=c.density, dim=co.dim, elements=co.elements, order=co.order,
-                surcharge=c.surcharge, water_table=co.water_table)
+                surcharge=c.surcharge, water_table=water_table)
 
 
 def run_column(scene: Scene, options: Options, law, protocol: str) -> ColumnResult:
@@ -555,18 +589,21 @@ def run_column(scene: Scene, options: Options, law, protocol: str) -> ColumnResu
         freqs = tuple(np.asarray(md.frequencies, float).tolist())
         kinds = tuple(str(k) for k in getattr(md, "kinds", ()))
         ex = getattr(md, "exact_frequencies", None)
-        if ex is None and hasattr(fem, "exact_frequencies"):
-            ex = fem.exact_frequencies(s, k=c.modes)
-        exact = tuple(np.asarray(ex, float).tolist()) if ex is not None else ()
+        if ex is None:
+            # reference: the same column on a mesh REFERENCE_REFINEMENT times finer with quadratic elements
+            # (no closed form exists for a law-driven, depth-dependent column)
+            fine = dataclasses.replace(col, elements=col.elements * REFERENCE_REFINEMENT, order=2)
+            ex = fem.modes(fem.geostatic(fine), k=c.modes).frequencies
+        exact = tuple(np.asarray(ex, float).tolist())
     except Unavailable as exc:
         msg.append(str(exc))
     times["modes"] = time.perf_counter() - t
     t = time.perf_counter()
-    rec = tuple(c.receivers) or tuple(np.linspace(0, c.height, 5).tolist())
+    rec = tuple(c.receivers) or tuple(np.linspace(c.height / 5, c.height, 5).tolist())
     arr, pred = (), ()
     try:
         kw = {"source": _need(fem, "Ricker")(frequency=c.source_frequency), "receivers": np.asarray(rec), "duration": c.duration}
-        w = _call(_need(fem, "propagate"), s, optional={"time_step": (co.time_step or None, None)}, **kw)
+        w = _call(_need(fem, "propagate"), s, optional={"dt": (co.time_step or None, None)}, **kw)
         arr = tuple(np.asarray(w.arrival_times, float).tolist())
         pred = tuple(np.asarray(w.predicted_times, float).tolist())
     except Unavailable as exc:

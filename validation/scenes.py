@@ -143,7 +143,7 @@ SCHEMA: dict[str, dict[str, _Key]] = {
         "surcharge": _Key("float", 0.0, _rng(0, 1e9, True), "Vertical surcharge on the top surface", "Pa"),
         "source_frequency": _Key("float", 20.0, _rng(0, 1e5), "Ricker source central frequency", "Hz"),
         "duration": _Key("float", 1.0, _rng(0, 1e4), "Simulated time of the wave run", "s"),
-        "receivers": _Key("floats", [], _rng(0, INF, True), "Receiver depths (default: 5 evenly spaced)", "m"),
+        "receivers": _Key("floats", [], _rng(0, INF), "Receiver depths below the surface source (default: 5 evenly spaced)", "m"),
         "modes": _Key("int", 4, _rng(1, 100, True, True), "Number of modal frequencies compared"),
     },
     "effects": {
@@ -210,7 +210,7 @@ def _check_value(path: str, key: _Key, value: Any) -> Any:
             _fail(path, value, f"a list of {'numbers' if key.kind == 'floats' else key.kind[:-1] + 's'}")
         scalar = {"floats": "float", "ints": "int", "strs": "str"}[key.kind]
         out = [_check_scalar(f"{path}[{i}]", scalar, v, key.check) for i, v in enumerate(value)]
-        if len(set(out)) != len(out):
+        if len(set(out)) != len(out) and not path.endswith("diameters"):
             _fail(path, value, "a list without repeated entries")
         return out
     return _check_scalar(path, key.kind, value, key.check)
@@ -438,7 +438,7 @@ def parse_scene(data: dict, source: str = "<dict>") -> Scene:
     c = sections["column"]
     for i, z in enumerate(c["receivers"]):
         if z > c["height"]:
-            _fail(f"column.receivers[{i}]", z, f"a depth in [0, column.height = {c['height']:g}] [m]")
+            _fail(f"column.receivers[{i}]", z, f"a depth in (0, column.height = {c['height']:g}] [m]")
 
     return Scene(
         name=top["name"],

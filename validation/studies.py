@@ -149,14 +149,17 @@ def hard_cases(ctx):
 
 
 def column_render(ctx):
-    """A rendered column (fem's renderer, explicit path), as an HTML fragment."""
+    """A rendered column (fem.render_png, explicit path), as an HTML fragment."""
     import html as _html
 
     import fem
 
-    render = getattr(fem, "render", None) or getattr(fem, "render_column", None)
+    render = getattr(fem, "render_png", None)
     if render is None or not ctx.results.columns:
-        return '<p class="note">Rendered column: not available (fem.render / a column result missing).</p>'
+        return '<p class="note">Rendered column: not available (fem.render_png / a column result missing).</p>'
+    ok, why = fem.renderer_available() if hasattr(fem, "renderer_available") else (True, "")
+    if not ok:
+        return f'<p class="note">Rendered column: rendering is unavailable on this machine ({_html.escape(str(why))}).</p>'
     from validation.report import _img_file
 
     try:
@@ -170,7 +173,7 @@ def column_render(ctx):
         s = fem.geostatic(col)
         path = ctx.out / "figures" / "column.png"
         path.parent.mkdir(parents=True, exist_ok=True)
-        render(s, path)
-        return "<p>Column coloured by shear-wave speed:</p>" + _img_file(path)
+        render(s, path, field="shear_speed")
+        return f"<p>Column ({_html.escape(ctx.results.laws[0].protocol)} law) coloured by shear-wave speed:</p>" + _img_file(path)
     except Exception as exc:
         return f'<p class="note">Rendered column: rendering unavailable ({_html.escape(_err(exc))}).</p>'

@@ -175,9 +175,10 @@ def sweep(
         client = scheduler if isinstance(scheduler, Client) else Client(scheduler, set_as_default=False)
         label = f"dask({client.scheduler.address})"
         try:
-            futures = {client.submit(compute, cases[i], pure=False): i for i in todo}
-            for fut in dask_completed(list(futures)):
-                land(futures[fut], fut.result())
+            with client.as_current():
+                futures = {client.submit(compute, cases[i], pure=False): i for i in todo}
+                for fut in dask_completed(list(futures)):
+                    land(futures[fut], fut.result())
         finally:
             if client is not scheduler:
                 client.close()

@@ -1,0 +1,52 @@
+"""The emtcal command line: --help everywhere, one-line reasons and non-zero exits, run end to end."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from validation.cli import main
+
+TINY = Path(__file__).with_name("tiny.toml")
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["run", "--help"], ["sweep", "--help"], ["report", "--help"]])
+def test_help(argv, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 0
+    assert "usage: emtcal" in capsys.readouterr().out
+
+
+def test_report_help_lists_presets(capsys):
+    with pytest.raises(SystemExit):
+        main(["report", "--help"])
+    out = capsys.readouterr().out
+    assert "quick" in out and "--out" in out and "--scheduler" in out
+
+
+def test_missing_scene_is_a_one_line_error(capsys, tmp_path):
+    assert main(["run", str(tmp_path / "nope.toml"), "--out", str(tmp_path)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("emtcal run: error:") and "nope.toml" in err and "\n" not in err
+
+
+def test_invalid_scene_names_the_key(capsys, tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(TINY.read_text().replace("seeds = [1]", "seeds = [-1]"))
+    assert main(["sweep", str(bad), "--cache", str(tmp_path / "c")]) == 1
+    assert "pack.seeds[0] = -1 is invalid" in capsys.readouterr().err
+
+
+def test_no_command_prints_help_and_fails(capsys):
+    assert main([]) == 2
+
+
+def test_run_writes_results_and_summary(tiny_results, tmp_path, capsys):
+    _, cache = tiny_results
+    out = tmp_path / "out"
+    assert main(["run", str(TINY), "--out", str(out), "--cache", str(cache), "--workers", "1", "-q"]) == 0
+    data = json.loads((out / "results.json").read_text())
+    assert [s["status"] for s in data["stages"]] == ["ok"] * 4
+    assert data["sweep"]["cached"] == len(data["packs"])  # every case came from the session cache
+    assert "| packs | ok |" in (out / "summary.md").read_text()

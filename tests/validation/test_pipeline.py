@@ -1,0 +1,169 @@
+"""End to end on the reduced CI scene, and effects: off costs nothing, on at zero strength changes nothing."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+import validation.pipeline as pipeline
+from validation.pipeline import PackCaseResult, pack_cases, run, run_column, run_pack_case
+from validation.scenes import parse_scene, resolve_effects
+
+
+def test_every_stage_ran(tiny_results):
+    results, _ = tiny_results
+    assert [(s.name, s.status) for s in results.stages] == [
+        ("emt", "ok"), ("packs", "ok"), ("law", "ok"), ("columns", "ok")]
+
+
+def test_results_record_effects_timings_and_provenance(tiny_results, tiny_scene):
+    results, _ = tiny_results
+    assert results.effects == tuple(sorted(tiny_scene.effects.enabled))
+    assert results.scene_hash == tiny_scene.hash
+    assert results.seeds == tiny_scene.pack.seeds
+    assert {"numpy", "scipy", "scikit-fem", "python"} <= set(results.versions)
+    assert all(s.wall_time >= 0 for s in results.stages)
+    assert all(set(c.times) >= {"compress", "moduli"} for c in results.packs)
+
+
+def test_results_serialise_to_json(tiny_results):
+    results, _ = tiny_results
+    data = json.loads(results.to_json())
+    assert data["scene_hash"] == results.scene_hash and len(data["packs"]) == len(results.packs)
+
+
+def test_law_has_fit_residuals_and_held_out_check(tiny_results, tiny_scene):
+    results, _ = tiny_results
+    (law,) = results.laws
+    assert law.fit_points == len(tiny_scene.pack.pressures) * len(tiny_scene.pack.seeds)
+    assert law.held_out_pressures == tiny_scene.pack.held_out_pressures
+    assert np.all(np.isfinite(law.held_out_error_shear))
+
+
+def test_column_predicts_and_simulates(tiny_results, tiny_scene):
+    results, _ = tiny_results
+    (col,) = results.columns
+    assert len(col.arrival_times) == len(tiny_scene.column.receivers) == len(col.predicted_times)
+    assert len(col.frequencies) == tiny_scene.column.modes == len(col.exact_frequencies)
+
+
+def test_non_converged_case_is_reported_not_dropped(tiny_scene):
+    scene = tiny_scene.with_preset(max_iterations=5)
+    case = pack_cases(scene)[0]
+    r = run_pack_case(case)
+    assert r.status == "not-converged" and not r.converged and "did not converge" in r.message
+
+
+def test_stage_failure_is_a_reported_item(tiny_scene, monkeypatch):
+    def broken(*args, **kwargs):
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(pipeline, "run_emt", broken)
+    res = run(tiny_scene, stages=("emt",), progress=False)
+    assert res.stage("emt").status == "failed" and "boom" in res.stage("emt").message
+
+
+class _Recorder:
+    """Wrap pipeline._need so the options each kernel receives are recorded."""
+
+    def __init__(self, monkeypatch):
+        self.calls = {}
+        real = pipeline._need
+
+        def need(module, name):
+            fn = real(module, name)
+
+            def wrapped(*args, **kwargs):
+                self.calls[name] = kwargs
+                return fn(*args, **kwargs)
+
+            wrapped.__wrapped__ = fn
+            wrapped.__name__ = fn.__name__
+            return wrapped
+
+        monkeypatch.setattr(pipeline, "_need", need)
+
+
+def _scene_with(tiny_scene, enabled):
+    d = tiny_scene.to_dict()
+    d["effects"] = {"enabled": enabled}
+    return parse_scene(d)
+
+
+def test_tangential_off_runs_three_dof_per_grain(tiny_scene, monkeypatch):
+    rec = _Recorder(monkeypatch)
+    scene = _scene_with(tiny_scene, ["gravity"])
+    r = run_pack_case(pack_cases(scene)[-1])
+    assert rec.calls["moduli"]["tangential"] is False
+    assert r.dof_per_grain == 3
+
+
+def test_tangential_on_runs_six_dof_per_grain(tiny_scene, monkeypatch):
+    rec = _Recorder(monkeypatch)
+    r = run_pack_case(pack_cases(tiny_scene)[-1])
+    assert rec.calls["moduli"]["tangential"] is True
+    assert r.dof_per_grain == 6
+
+
+def test_geometric_stiffness_off_is_not_computed(tiny_scene, monkeypatch):
+    rec = _Recorder(monkeypatch)
+    run_pack_case(pack_cases(tiny_scene)[-1])
+    assert rec.calls["moduli"].get("geometric_stiffness", False) is False
+
+
+def test_frictionless_protocol_gets_no_friction(tiny_scene, monkeypatch):
+    rec = _Recorder(monkeypatch)
+    run_pack_case(pack_cases(tiny_scene)[-1])
+    assert "friction" not in rec.calls["compress"] and rec.calls["compress"]["protocol"] == "frictionless"
+
+
+def test_suction_at_zero_strength_reproduces_the_dry_pack(tiny_scene):
+    d = tiny_scene.to_dict()
+    d["effects"]["enabled"] = d["effects"]["enabled"] + ["suction"]
+    d["effects"].update(suction=0.0, saturation=0.5)
+    wet = run_pack_case(pack_cases(parse_scene(d))[-1])
+    dry = run_pack_case(pack_cases(tiny_scene)[-1])
+    assert wet == dry
+
+
+def _column(results, scene, **column):
+    import emt
+
+    law = emt.ElasticLaw.from_json(results.laws[0].law_json)
+    s = scene.replace("column", **column) if column else scene
+    return run_column(s, resolve_effects(s), law, "frictionless")
+
+
+REPEAT_TOL = 1e-12
+"""Relative difference allowed between two runs of the SAME column: ARPACK's random start vector (modes)
+and the wave solve differ at round-off (~1e-15) from run to run; anything physical is far larger."""
+
+
+def _same_column(a, b):
+    for f in dataclasses.fields(a):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if f.name == "times":
+            continue
+        if isinstance(x, tuple) and x and isinstance(x[0], float):
+            np.testing.assert_allclose(x, y, rtol=REPEAT_TOL, atol=0, err_msg=f.name)
+        else:
+            assert x == y, f.name
+    return True
+
+
+def test_zero_surcharge_reproduces_no_surcharge(tiny_results, tiny_scene):
+    results, _ = tiny_results
+    d = tiny_scene.to_dict()
+    d["column"].pop("surcharge", None)
+    assert _same_column(_column(results, parse_scene(d)), _column(results, tiny_scene, surcharge=0.0))
+
+
+def test_water_table_below_the_column_reproduces_the_dry_column(tiny_results, tiny_scene):
+    results, _ = tiny_results
+    d = tiny_scene.to_dict()
+    d["effects"]["enabled"] = d["effects"]["enabled"] + ["pore_pressure"]
+    d["effects"]["water_table"] = 2.0 * tiny_scene.column.height
+    wet = parse_scene(d)
+    assert resolve_effects(wet).column.water_table == 2.0 * tiny_scene.column.height
+    assert _same_column(_column(results, wet), _column(results, tiny_scene))

@@ -1,0 +1,48 @@
+"""The report: self-contained HTML with every section, results.json, summary.md, checks computed."""
+
+import json
+
+import pytest
+
+from validation.report import Check, _check, make_report
+
+
+@pytest.fixture(scope="module")
+def report(tiny_scene, tiny_results, tmp_path_factory):
+    _, cache = tiny_results
+    return make_report(tiny_scene, tmp_path_factory.mktemp("report"), cache=cache, workers=1, progress=False,
+                       studies=False)
+
+
+def test_writes_three_files(report):
+    assert report.html.is_file() and report.results_json.is_file() and report.summary_md.is_file()
+
+
+def test_html_is_self_contained_with_every_section(report):
+    text = report.html.read_text()
+    for n in range(1, 9):
+        assert f"<h2>{n} " in text
+    assert "data:image/png;base64," in text
+    assert 'src="http' not in text and "<script" not in text
+
+
+def test_missing_study_is_a_note_not_a_crash(report):
+    text = report.html.read_text()
+    assert "Accuracy study: not run" in text and "Hard cases: not run" in text
+
+
+def test_summary_lists_checks_with_verdicts(report):
+    assert report.checks
+    assert "| verdict |" in report.summary and ("PASS" in report.summary or "FAIL" in report.summary)
+
+
+def test_results_json_has_checks(report):
+    data = json.loads(report.results_json.read_text())
+    assert len(data["studies"]["checks"]) == len(report.checks)
+
+
+def test_check_verdict_is_computed():
+    assert _check("s", "x", 0.5, 1.0).verdict == "PASS"
+    assert _check("s", "x", 2.0, 1.0).verdict == "FAIL"
+    assert _check("s", "x", None, 1.0).verdict == "N/A"
+    assert isinstance(_check("s", "x", float("nan"), 1.0), Check)

@@ -1,0 +1,185 @@
+"""Scene schema: loading, validation errors that name key path / value / allowed range, effects resolution."""
+
+import re
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from validation.scenes import EFFECTS, SCHEMA, SceneError, load_scene, parse_scene, resolve_effects, scene_names
+
+README = Path(__file__).resolve().parents[2] / "validation" / "scenes" / "README.md"
+
+
+def _quick_data():
+    return load_scene("quick").to_dict()
+
+
+@pytest.mark.parametrize("name", ["quick", "standard", "reference"])
+def test_presets_ship_and_load(name):
+    assert name in scene_names()
+    assert load_scene(name).preset.name == name
+
+
+def test_every_shipped_scene_loads():
+    for name in scene_names():
+        assert load_scene(name).name
+
+
+def test_presets_are_the_same_study():
+    quick, ref = load_scene("quick"), load_scene("reference")
+    assert quick.effects == ref.effects
+    assert quick.pack.protocols == ref.pack.protocols
+    assert ref.preset.pack_size > quick.preset.pack_size
+
+
+def test_round_trip_through_plain_data():
+    s = load_scene("quick")
+    assert parse_scene(s.to_dict()) == s
+
+
+def test_hash_changes_with_content_only():
+    s = load_scene("quick")
+    assert parse_scene(s.to_dict()).hash == s.hash
+    assert s.with_preset(pack_size=151).hash != s.hash
+
+
+def test_unknown_key_names_path_and_allowed_keys():
+    d = _quick_data()
+    d["pack"]["sizee"] = 3
+    with pytest.raises(SceneError, match=r"pack\.sizee: unknown key; allowed keys are .*pressures"):
+        parse_scene(d)
+
+
+def test_unknown_section_is_rejected():
+    d = _quick_data()
+    d["colum"] = {}
+    with pytest.raises(SceneError, match="colum: unknown key"):
+        parse_scene(d)
+
+
+def test_wrong_type_names_path_and_value():
+    d = _quick_data()
+    d["preset"]["pack_size"] = "big"
+    with pytest.raises(SceneError, match=r"preset\.pack_size = 'big' is invalid; allowed: an integer"):
+        parse_scene(d)
+
+
+def test_unphysical_value_names_element_and_range():
+    d = _quick_data()
+    d["pack"]["pressures"] = [1e5, -5.0]
+    with pytest.raises(SceneError, match=re.escape("pack.pressures[1] = -5.0 is invalid; allowed: (0, 1e+09)")):
+        parse_scene(d)
+
+
+def test_bool_is_not_a_number():
+    d = _quick_data()
+    d["column"]["height"] = True
+    with pytest.raises(SceneError, match=r"column\.height = True"):
+        parse_scene(d)
+
+
+def test_missing_required_key():
+    d = _quick_data()
+    del d["pack"]["pressures"]
+    with pytest.raises(SceneError, match=r"pack\.pressures: missing required key"):
+        parse_scene(d)
+
+
+def test_unknown_effect_lists_allowed():
+    d = _quick_data()
+    d["effects"]["enabled"] = ["gravity", "magic"]
+    with pytest.raises(SceneError, match=r"effects\.enabled\[1\] = 'magic' is invalid; allowed: one of 'tangential'"):
+        parse_scene(d)
+
+
+def test_parameter_of_an_effect_that_is_off_is_an_error():
+    d = _quick_data()
+    d["effects"]["suction"] = 1e4
+    with pytest.raises(SceneError, match=r"effects\.suction = 10000.0 is invalid; allowed only when 'suction'"):
+        parse_scene(d)
+
+
+def test_effect_on_needs_its_parameter():
+    d = _quick_data()
+    d["effects"]["enabled"] = d["effects"]["enabled"] + ["hydrate"]
+    with pytest.raises(SceneError, match=r"effects\.hydrate_fraction: missing; required because effect 'hydrate'"):
+        parse_scene(d)
+
+
+def test_frictional_protocol_needs_friction_effect():
+    d = _quick_data()
+    d["effects"]["enabled"] = ["tangential", "gravity"]
+    del d["effects"]["friction"]
+    with pytest.raises(SceneError, match=r"pack\.protocols .*'frictional' only when 'friction'"):
+        parse_scene(d)
+
+
+def test_custom_material_needs_its_moduli():
+    d = _quick_data()
+    d["grains"] = {"material": "custom", "shear_modulus": 30e9, "density": 2600.0}
+    with pytest.raises(SceneError, match=r"grains\.poisson_ratio: missing"):
+        parse_scene(d)
+
+
+def test_held_out_pressures_are_not_fit_pressures():
+    d = _quick_data()
+    d["pack"]["held_out_pressures"] = [d["pack"]["pressures"][0]]
+    with pytest.raises(SceneError, match=r"pack\.held_out_pressures"):
+        parse_scene(d)
+
+
+def test_load_error_names_the_file(tmp_path):
+    f = tmp_path / "bad.toml"
+    f.write_text('name = "bad"\n[pack]\npressures = [1e5]\nseeds = [1.5]\n')
+    with pytest.raises(SceneError, match=r"bad\.toml: pack\.seeds\[0\] = 1\.5 is invalid; allowed: an integer"):
+        load_scene(f)
+
+
+def test_invalid_toml_is_a_scene_error(tmp_path):
+    f = tmp_path / "broken.toml"
+    f.write_text("name = \n")
+    with pytest.raises(SceneError, match="not valid TOML"):
+        load_scene(f)
+
+
+def test_readme_documents_every_key_and_effect():
+    text = README.read_text()
+    for section, keys in SCHEMA.items():
+        if section:
+            assert f"[{section}]" in text
+        for key in keys:
+            assert f"`{key}`" in text, key
+    for effect in EFFECTS:
+        assert f"`{effect}`" in text, effect
+
+
+def test_shipped_scenes_are_valid_toml_files():
+    root = README.parent
+    for f in root.glob("*.toml"):
+        tomllib.loads(f.read_text())
+
+
+def test_effects_resolve_once_into_frozen_options():
+    o = resolve_effects(load_scene("quick"))
+    with pytest.raises(AttributeError):
+        o.pack.tangential = False  # frozen dataclass
+
+
+def test_effect_off_resolves_to_no_option():
+    d = _quick_data()
+    d["pack"]["protocols"] = ["frictionless"]
+    d["effects"] = {"enabled": ["gravity"]}
+    o = resolve_effects(parse_scene(d))
+    assert (o.pack.tangential, o.pack.friction, o.pack.hydrate_fraction, o.column.water_table) == (False, None, None, None)
+    assert o.pack.dof_per_grain == 3
+    assert o.moduli.tangential is False
+
+
+def test_suction_is_bishop_effective_stress():
+    d = _quick_data()
+    d["effects"]["enabled"] = d["effects"]["enabled"] + ["suction"]
+    d["effects"].update(suction=2e4, saturation=0.25)
+    o = resolve_effects(parse_scene(d))
+    assert o.pack.pressure_shift == 0.25 * 2e4  # S_r s, S4 eq. 38
+    assert o.column.suction_stress == 0.25 * 2e4

@@ -30,6 +30,16 @@ OVERLAP_ULPS = 16  # round-off of an overlap recomputed from positions, in ulps 
 # two-sphere spring: a straight tangential move tilts the normal by t/|l| ~ 5e-4, so the accumulated
 # in-plane spring differs from the offset at second order, (t/|l|)^2 ~ 1e-7
 TWO_SPHERE_RTOL = 1e-6
+# strain probe: residual forces 1e-9 of the mean force leave stress errors ~1e-9 p, far below G gamma ~
+# 1e-4 p at gamma = 1e-7; Hertz nonlinearity between the two amplitudes is O(gamma / (delta/d)) ~ 1e-3
+PROBE_STRAINS = (1e-7, 1e-6)
+PROBE_FORCE_TOL = 1e-9
+PROBE_LINEARITY = 1e-2
+# frictionless core comparisons (slow): phi of N = 250 frictionless packs spreads by ~0.005 between
+# seeds and minimisers (measured 0.627-0.640 here), Z (S4 eq. 33) by ~0.1; settling of rattlers only
+PHI_ENSEMBLE_SPREAD = 0.015
+Z_ENSEMBLE_SPREAD = 0.3
+PHI_SETTLE = 1e-4
 # angular momentum of an isolated pair: exact up to round-off of forces ~1 N times lengths ~1 mm
 ANGULAR_ROUNDOFF = 1e-12
 
@@ -274,3 +284,79 @@ def test_one_step_does_not_claim_convergence():
     assert not r.converged
     assert r.iterations == 1
     assert "max_iterations" in r.message
+
+
+def test_strain_probe_continues_from_the_stored_history(frictional_result):
+    """A strain probe that continues from the stored springs (no sliding allowed during the probe, as in
+    S4 Sec. 4.3's DEM moduli) responds linearly: G at two strain amplitudes agrees."""
+    no_slip = 1e6  # probe friction: large enough that no contact reaches the cone
+    base = compress(frictional_result.state, no_slip, barostat=False, force_tol=PROBE_FORCE_TOL)
+    sigma0 = frictional_forces(base.state).stress
+    moduli = []
+    for gamma in PROBE_STRAINS:
+        shear = np.eye(3)
+        shear[0, 1] = gamma  # x += gamma y
+        strained = advance(base.state, cell=base.state.cell @ shear.T, friction=no_slip)
+        relaxed = compress(strained, no_slip, barostat=False, force_tol=PROBE_FORCE_TOL)
+        assert relaxed.converged
+        moduli.append(-(frictional_forces(relaxed.state).stress - sigma0)[0, 1] / gamma)
+    assert moduli[0] > 0
+    assert moduli[1] == pytest.approx(moduli[0], rel=PROBE_LINEARITY)
+
+
+# ------------------------------------------------------------------------- the frictionless core (B)
+def test_result_is_the_cores_compress_result(frictional_result):
+    from pack.relax import CompressResult
+
+    assert isinstance(frictional_result, CompressResult)
+    assert frictional_result.newton_iterations == 0
+
+
+def test_pack_compress_dispatches_the_frictional_protocol(frictional_result):
+    import pack
+
+    r = pack.compress(loose_pack(), grains=GLASS, pressure=PRESSURE, protocol="frictional", friction=0.3,
+                      force_tol=FORCE_TOL, pressure_tol=PRESSURE_TOL, max_iterations=MAX_ITERATIONS)
+    assert r.iterations == frictional_result.iterations
+    np.testing.assert_array_equal(r.state.positions, frictional_result.state.positions)
+
+
+def test_shear_stress_left_by_the_isotropic_barostat_is_reported(frictional_result):
+    ff = frictional_forces(frictional_result.state)
+    dev = np.linalg.eigvalsh(ff.stress - ff.pressure * np.eye(3))
+    assert frictional_result.deviatoric_stress == pytest.approx(np.max(np.abs(dev)) / ff.pressure,
+                                                                rel=PRESSURE_TOL)
+
+
+@pytest.fixture(scope="module")
+def core_frictionless():
+    """The frictionless core's relaxation of the same loose pack (volume-only cell, as this protocol)."""
+    import pack
+
+    return pack.compress(loose_pack(), grains=GLASS, pressure=PRESSURE, protocol="frictionless",
+                         force_tol=FORCE_TOL, pressure_tol=PRESSURE_TOL, cell_dof="isotropic")
+
+
+@pytest.mark.slow
+def test_zero_friction_leaves_the_cores_frictionless_pack_in_place(core_frictionless):
+    """Effect at zero strength == effect off: the frictionless core's relaxed pack is already in
+    equilibrium for the mu = 0 frictional protocol (no tangential force can arise), so it returns it
+    unchanged within the relaxation tolerance."""
+    assert core_frictionless.converged
+    r = compress(core_frictionless.state, 0.0)
+    assert r.converged
+    # grains the core counts as rattlers (< 4 contacts) may still carry unbalanced force in this stricter
+    # check, so allow them to settle: phi moves by at most ~pressure_tol * dphi/dln p
+    assert r.solid_fraction == pytest.approx(core_frictionless.solid_fraction, abs=PHI_SETTLE)
+
+
+@pytest.mark.slow
+def test_zero_friction_matches_the_cores_statistics(core_frictionless, frictionless_result):
+    """From the same loose pack the two minimisers land in different jammed states (FIRE paths differ),
+    so the comparison is statistical: phi and Z agree within the pack-to-pack spread at N = 250."""
+    from pack.network import contact_network
+
+    z_core = contact_network(core_frictionless.state).coordination_eq33
+    assert frictionless_result.solid_fraction == pytest.approx(core_frictionless.solid_fraction,
+                                                               abs=PHI_ENSEMBLE_SPREAD)
+    assert frictionless_result.coordination == pytest.approx(z_core, abs=Z_ENSEMBLE_SPREAD)

@@ -10,6 +10,9 @@ quadrature points): ``mean_stress``, ``vertical_stress``, ``horizontal_stress``,
 from __future__ import annotations
 
 import contextlib
+import functools
+import subprocess
+import sys
 from pathlib import Path
 
 import meshio
@@ -98,19 +101,31 @@ def export_xdmf(s: GeostaticResult, times, displacements, path) -> Path:
     return path
 
 
-def renderer_available() -> tuple[bool, str]:
-    """Whether pyvista can render off screen here: (ok, reason if not)."""
-    try:
-        import pyvista as pv
+_RENDER_PROBE = """
+import pyvista as pv
+pv.OFF_SCREEN = True
+p = pv.Plotter(off_screen=True, window_size=(32, 32))
+p.add_mesh(pv.Sphere())
+p.screenshot(return_img=True)
+p.close()
+"""
 
-        pv.OFF_SCREEN = True
-        plotter = pv.Plotter(off_screen=True, window_size=(32, 32))
-        plotter.add_mesh(pv.Sphere())
-        plotter.screenshot(return_img=True)
-        plotter.close()
-        return True, ""
-    except Exception as exc:  # any failure to create an OpenGL context
-        return False, f"pyvista/VTK cannot render off screen: {type(exc).__name__}: {exc}"
+
+@functools.lru_cache(maxsize=1)
+def renderer_available() -> tuple[bool, str]:
+    """Whether pyvista can render off screen here: (ok, reason if not).
+
+    The probe runs in a child process, because VTK can abort the whole interpreter (not raise) when no
+    OpenGL context can be created.
+    """
+    try:
+        done = subprocess.run([sys.executable, "-c", _RENDER_PROBE], capture_output=True, text=True, timeout=120)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        return False, f"off-screen render probe failed to run: {exc}"
+    if done.returncode != 0:
+        tail = (done.stderr or done.stdout).strip().splitlines()[-1:] or ["no message"]
+        return False, f"pyvista/VTK cannot render off screen (probe exit code {done.returncode}): {tail[0]}"
+    return True, ""
 
 
 def render_png(s: GeostaticResult, path, field: str = "shear_speed", mode_shape=None, scale: float | None = None,

@@ -18,6 +18,7 @@ PATH = cycle_pressures(1e4, 1e7)   # 1e4 -> 1e7 -> 1e4 Pa, one step per decade
 # phi changes by ~pressure_tol * dphi/dln(p) < 1e-5 within the pressure tolerance; hysteresis must exceed
 # the relaxation noise, so allow that much below equality
 PHI_RELAXATION_NOISE = 1e-5
+TINY_BUDGET = 50        # iterations: far too few to relax, so every step must report non-convergence
 
 
 def loose_pack(n=N_GRAINS, seed=SEED, solid_fraction=0.3):
@@ -111,3 +112,26 @@ def test_cycle_pressures_turn_once():
     assert p[0] == pytest.approx(1e4) and p[-1] == pytest.approx(1e4)
     assert np.argmax(p) == len(p) // 2
     assert p.max() == pytest.approx(1e6)
+
+
+# ---------------------------------------------------------------------------------- frictionless
+def test_frictionless_protocol_runs_through_pack_compress():
+    """The frictionless path is the core's ``pack.compress``; an exhausted budget is recorded per step."""
+    r = load_unload(loose_pack(), GLASS, pressures=[1e5, 1e6], protocol="frictionless", force_tol=FORCE_TOL,
+                    pressure_tol=PRESSURE_TOL, max_iterations=TINY_BUDGET)
+    assert r.protocol == "frictionless" and r.friction == 0.0
+    np.testing.assert_array_equal(r.iterations, [TINY_BUDGET, TINY_BUDGET])
+    assert not r.converged.any()
+    assert not r.all_converged
+
+
+@pytest.mark.slow
+def test_frictionless_cycle_is_hysteretic():
+    """Rearrangements make even the frictionless pack path-dependent (seeds/000: "Granular media exhibit
+    non-linear, path-dependent behavior, even for a frictionless contact model")."""
+    r = load_unload(loose_pack(), GLASS, pressures=cycle_pressures(1e4, 1e6), protocol="frictionless",
+                    force_tol=FORCE_TOL, pressure_tol=PRESSURE_TOL, cell_dof="isotropic")
+    assert r.all_converged
+    _, loading, unloading = r.hysteresis()
+    assert np.all(unloading >= loading - PHI_RELAXATION_NOISE)
+    np.testing.assert_array_equal(np.diff(r.contacts), r.contacts_made[1:] - r.contacts_lost[1:])

@@ -160,9 +160,15 @@ def render_png(s: GeostaticResult, path, field: str = "shear_speed", mode_shape=
         grid = grid.warp_by_vector("displacement", factor=factor)
     plotter = pv.Plotter(off_screen=True, window_size=list(window_size))
     kwargs = {"line_width": 10, "render_lines_as_tubes": True} if s.column.dim == 1 else {"show_edges": False}
-    plotter.add_mesh(grid, scalars=field, preference="cell", **kwargs)
-    plotter.add_text(field, font_size=10)
-    plotter.view_xy() if s.column.dim < 3 else plotter.view_isometric()
+    bar = {"vertical": True, "position_x": 0.82, "position_y": 0.1, "height": 0.8, "width": 0.06,
+           "title": f"{field} [{'m/s' if field.endswith('speed') else 'Pa'}]", "fmt": "%.3g"}
+    plotter.add_mesh(grid, scalars=field, preference="cell", scalar_bar_args=bar, **kwargs)
+    if s.column.dim < 3:
+        plotter.view_xy()
+        plotter.camera.tight(padding=0.1)
+        plotter.camera.zoom(0.75)                  # leave room for the colour bar on the right
+    else:
+        plotter.view_isometric()
     plotter.screenshot(str(path))
     plotter.close()
     return path

@@ -1,0 +1,131 @@
+"""pack.relax.compress: frictionless relaxation to a target pressure."""
+
+import numpy as np
+import pytest
+
+import emt
+import pack
+from pack.network import contact_network
+
+SEED = 3
+N = 64  # small pack: the CI budget; the benchmark runs 1000-16000
+PRESSURE = 1e5  # [Pa], glass beads at 100 kPa as in the benchmark
+FORCE_TOL = 1e-8
+PRESSURE_TOL = 1e-6
+#: the network's stress (S4 eq. 22, recomputed from the returned state) matches the target to the
+#: solver's pressure tolerance; 10x margin for recomputing overlaps from wrapped positions
+STRESS_MATCH = 10 * PRESSURE_TOL
+
+
+@pytest.fixture(scope="module")
+def relaxed():
+    p = pack.random_pack(n=N, seed=SEED)
+    return pack.compress(p, grains=emt.GLASS, pressure=PRESSURE, force_tol=FORCE_TOL, pressure_tol=PRESSURE_TOL)
+
+
+def test_converges(relaxed):
+    assert relaxed.converged, relaxed.message
+
+
+def test_residual_below_tolerance(relaxed):
+    assert relaxed.residual <= FORCE_TOL and relaxed.pressure_residual <= PRESSURE_TOL
+
+
+def test_pressure_reached(relaxed):
+    assert relaxed.pressure == pytest.approx(PRESSURE, rel=PRESSURE_TOL)
+
+
+def test_network_stress_is_target(relaxed):
+    net = contact_network(relaxed.state)
+    np.testing.assert_allclose(net.stress, PRESSURE * np.eye(3), rtol=0, atol=STRESS_MATCH * PRESSURE)
+
+
+def test_non_rattler_forces_balanced_in_returned_state(relaxed):
+    """Recompute forces from the returned state: the criterion holds there, not only inside the solver."""
+    net = contact_network(relaxed.state)
+    f = np.zeros((relaxed.state.n, 3))
+    normal = net.branch / np.linalg.norm(net.branch, axis=1)[:, None]
+    np.add.at(f, net.i, -net.forces[:, None] * normal)
+    np.add.at(f, net.j, net.forces[:, None] * normal)
+    worst = np.linalg.norm(f[~net.rattlers], axis=1).max() / net.mean_force
+    assert worst <= 10 * FORCE_TOL  # 10x: positions were wrapped and re-read
+
+
+def test_jammed_coordination_above_isostatic(relaxed):
+    """A relaxed frictionless pack under pressure has Z >= 2d = 6 on its non-rattlers (isostaticity
+    bound, O'Hern et al. 2003 Phys. Rev. E 68, 011306); N = 64 is small, so only the bound is tested."""
+    net = contact_network(relaxed.state)
+    assert net.coordination >= 6.0
+
+
+def test_result_records_work(relaxed):
+    assert relaxed.iterations > 0 and relaxed.rebuilds >= 1 and relaxed.wall_time > 0
+    assert relaxed.history.iteration.size == relaxed.history.residual.size
+
+
+def test_same_seed_same_numbers(relaxed):
+    again = pack.compress(pack.random_pack(n=N, seed=SEED), grains=emt.GLASS, pressure=PRESSURE,
+                          force_tol=FORCE_TOL, pressure_tol=PRESSURE_TOL)
+    assert again.iterations == relaxed.iterations
+    assert np.array_equal(again.state.positions, relaxed.state.positions)
+    assert again.pressure == relaxed.pressure
+
+
+def test_one_step_does_not_claim_convergence():
+    r = pack.compress(pack.random_pack(n=N, seed=SEED), grains=emt.GLASS, pressure=PRESSURE, max_iterations=1)
+    assert not r.converged and "max_iterations" in r.message and r.iterations <= 1
+
+
+@pytest.mark.parametrize("method", ["fire", "fire+newton", "lbfgs+newton"])
+def test_every_method_reaches_the_same_criterion(method):
+    p = pack.random_pack(n=32, seed=SEED)
+    r = pack.compress(p, grains=emt.GLASS, pressure=PRESSURE, method=method, force_tol=1e-6, max_iterations=200_000)
+    assert r.converged, r.message
+    assert r.residual <= 1e-6 and r.pressure_residual <= PRESSURE_TOL
+
+
+def test_fire_without_newton_has_no_newton_steps():
+    p = pack.random_pack(n=32, seed=SEED)
+    r = pack.compress(p, grains=emt.GLASS, pressure=PRESSURE, method="fire", force_tol=1e-4)
+    assert r.newton_iterations == 0 and r.converged
+
+
+def test_full_stress_target():
+    target = PRESSURE * np.diag([1.2, 1.0, 0.8])
+    p = pack.random_pack(n=32, seed=SEED)  # FIRE + Newton path (no enthalpy for L-BFGS): keep it small
+    r = pack.compress(p, grains=emt.GLASS, target_stress=target, force_tol=1e-6, pressure_tol=1e-6)
+    assert r.converged, r.message
+    net = contact_network(r.state)
+    np.testing.assert_allclose(net.stress, target, rtol=0, atol=1e-5 * PRESSURE)
+
+
+def test_lattice_compresses_to_pressure():
+    q = pack.lattice("fcc", cells=(2, 2, 2), diameter=1e-3)
+    r = pack.compress(q, grains=emt.GLASS, pressure=PRESSURE)
+    assert r.converged, r.message
+    assert contact_network(r.state).coordination == 12
+
+
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [(dict(pressure=0.0), "pressure"), (dict(pressure=-1.0), "pressure"), (dict(friction=-0.1), "friction"),
+     (dict(force_tol=0.0), "force_tol"), (dict(max_iterations=0), "max_iterations"),
+     (dict(method="newton"), "method"), (dict(protocol="wet"), "protocol"), (dict(cell_dof="shear"), "cell_dof")],
+)
+def test_bad_compress_input_names_the_value(kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        pack.compress(pack.random_pack(n=8, seed=SEED), **{"grains": emt.GLASS, **kwargs})
+
+
+def test_negative_radius_is_rejected():
+    p = pack.random_pack(n=8, seed=SEED)
+    bad = pack.PackState(cell=p.cell, positions=p.positions, radii=-p.radii, material=p.material, grains=p.grains)
+    with pytest.raises(ValueError, match="radius"):
+        pack.compress(bad, grains=emt.GLASS)
+
+
+def test_zero_grains_is_rejected():
+    empty = pack.PackState(cell=np.eye(3) * 1e-3, positions=np.zeros((0, 3)), radii=np.zeros(0),
+                           material=np.zeros(0, int), grains=(emt.GLASS,))
+    with pytest.raises(ValueError, match="grains"):
+        pack.compress(empty, grains=emt.GLASS)

@@ -23,7 +23,14 @@ from skfem import BilinearForm
 from fem.column import factorize
 from fem.geostatic import GeostaticResult
 
-__all__ = ["modes", "ModesResult", "dynamic_operators"]
+__all__ = ["modes", "ModesResult", "dynamic_operators", "require_converged"]
+
+
+def require_converged(s: GeostaticResult) -> None:
+    """Raise ValueError if the geostatic state did not converge (its moduli would be meaningless)."""
+    if not s.converged:
+        raise ValueError(f"the geostatic state did not converge (relative residual {s.residual:.3e}); "
+                         "modes and waves need a converged state: raise max_iterations or load_steps")
 
 
 def dynamic_operators(s: GeostaticResult):
@@ -93,6 +100,7 @@ def modes(s: GeostaticResult, k: int = 5) -> ModesResult:
     3.9528 3.9528
     """
     t0 = time.perf_counter()
+    require_converged(s)
     disc = s.column.discretization
     T = disc.reduction_fixed_base
     if int(k) != k or not (1 <= k < T.shape[1] - 1):

@@ -34,7 +34,7 @@ from skfem import BilinearForm, LinearForm
 
 from fem.column import factorize
 from fem.geostatic import GeostaticResult
-from fem.modes import dynamic_operators
+from fem.modes import dynamic_operators, require_converged
 
 __all__ = ["Ricker", "propagate", "WaveResult", "PICK_RULE", "travel_time_integral", "stable_time_step", "CFL_SAFETY"]
 
@@ -213,6 +213,7 @@ def propagate(s: GeostaticResult, source: Ricker, receivers, duration: float, dt
     WaveResult
     """
     t_start = time.perf_counter()
+    require_converged(s)
     col = s.column
     if kind not in ("S", "P"):
         raise ValueError(f"kind = {kind!r} is outside the allowed set {{'S', 'P'}}")

@@ -68,3 +68,9 @@ def test_bad_mode_count_is_rejected():
     col = fem.Column(height=20.0, law=fem.ConstantLaw(1e8, 5e7), density=2000.0, elements=3)
     with pytest.raises(ValueError, match="k = "):
         fem.modes(fem.geostatic(col), k=50)
+
+
+def test_modes_of_an_unconverged_state_are_refused():
+    col = fem.Column(height=20.0, law=fem.PowerLaw(50e6, 0.25, 1e5, 1 / 3), density=2000.0, elements=10)
+    with pytest.raises(ValueError, match="did not converge"):
+        fem.modes(fem.geostatic(col, load_steps=1, max_iterations=1), k=1)

@@ -48,7 +48,7 @@ from __future__ import annotations
 
 import time
 import types
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numba
 import numpy as np
@@ -683,12 +683,6 @@ def _transfer_springs(n, old: TangentialSprings | None, pi, pj):
     hit = key_old[pos] == key_new
     springs[hit] = old.displacement[order][pos[hit]]
     return springs
-
-
-def _springs_from_pairs(pi, pj, springs, fn, friction):
-    touching = fn > 0.0
-    return TangentialSprings(i=pi[touching].copy(), j=pj[touching].copy(),
-                             displacement=springs[touching].copy(), friction=float(friction))
 
 
 def _reference_stiffness(state: PackState, pressure: float) -> tuple[float, float]:

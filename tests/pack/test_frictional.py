@@ -35,7 +35,7 @@ TWO_SPHERE_RTOL = 1e-6
 PROBE_STRAINS = (1e-7, 1e-6)
 PROBE_FORCE_TOL = 1e-9
 PROBE_LINEARITY = 1e-2
-# frictionless core comparisons (slow): phi of N = 250 frictionless packs spreads by ~0.005 between
+# frictionless core comparisons: phi of N = 250 frictionless packs spreads by ~0.005 between
 # seeds and minimisers (measured 0.627-0.640 here), Z (S4 eq. 33) by ~0.1; settling of rattlers only
 PHI_ENSEMBLE_SPREAD = 0.015
 Z_ENSEMBLE_SPREAD = 0.3
@@ -337,7 +337,6 @@ def core_frictionless():
                          force_tol=FORCE_TOL, pressure_tol=PRESSURE_TOL, cell_dof="isotropic")
 
 
-@pytest.mark.slow
 def test_zero_friction_leaves_the_cores_frictionless_pack_in_place(core_frictionless):
     """Effect at zero strength == effect off: the frictionless core's relaxed pack is already in
     equilibrium for the mu = 0 frictional protocol (no tangential force can arise), so it returns it
@@ -350,7 +349,6 @@ def test_zero_friction_leaves_the_cores_frictionless_pack_in_place(core_friction
     assert r.solid_fraction == pytest.approx(core_frictionless.solid_fraction, abs=PHI_SETTLE)
 
 
-@pytest.mark.slow
 def test_zero_friction_matches_the_cores_statistics(core_frictionless, frictionless_result):
     """From the same loose pack the two minimisers land in different jammed states (FIRE paths differ),
     so the comparison is statistical: phi and Z agree within the pack-to-pack spread at N = 250."""

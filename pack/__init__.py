@@ -30,3 +30,10 @@ from pack.moduli import (  # noqa: E402  (engineer D: elastic moduli of relaxed 
     moduli,
     strain_sweep,
 )
+from pack.waves import (  # noqa: E402  (engineer D: DEM wave tests in lattices)
+    DisorderStudyResult,
+    WaveTestResult,
+    prestressed_lattice,
+    wave_disorder_study,
+    wave_test,
+)

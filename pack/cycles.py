@@ -140,7 +140,18 @@ def cycle_pressures(minimum: float, maximum: float, steps_per_decade: int = 1) -
 
 
 def touching_pairs(state: PackState) -> tuple[np.ndarray, np.ndarray]:
-    """Pairs (i < j) with positive overlap, sorted by i * N + j (cell-list search)."""
+    """Pairs (i < j) with positive overlap, sorted by i * N + j (the core's neighbour list, no skin).
+
+    Parameters
+    ----------
+    state : PackState
+        Grains in their periodic cell [m].
+
+    Returns
+    -------
+    i, j : ndarray of int, shape (M,)
+        Touching pairs.
+    """
     cell = np.ascontiguousarray(state.cell, dtype=float)
     radii = np.ascontiguousarray(state.radii, dtype=float)
     s = state.positions @ np.linalg.inv(cell)

@@ -407,6 +407,12 @@ def run_pack_case(case: PackCase) -> PackCaseResult:
             net = _need(pack, "contact_network")(comp.state)
             out.update(coordination=float(net.coordination), coordination_std=float(getattr(net, "coordination_std", np.nan)),
                        rattler_fraction=float(getattr(net, "rattler_fraction", np.nan)))
+            zc = getattr(comp, "coordination", None)
+            if case.protocol == "frictional" and zc is not None and np.isfinite(zc) and out["rattler_fraction"] == 1.0:
+                # contact_network's rattler rule (< 4 contacts) removes every grain of a frictional pack, whose
+                # mechanical Z is ~4; use the frictional protocol's own mechanical coordination instead
+                out["coordination"] = float(zc)
+                out["rattler_fraction"] = float("nan")
             out["snapshot"] = _snapshot(comp.state, net)
         except Unavailable as exc:
             message = (message + "; " if message else "") + str(exc)
@@ -551,6 +557,28 @@ class ColumnResult:
     message: str = ""
 
 
+@dataclass(frozen=True)
+class SuctionShiftedLaw:
+    """A law evaluated at the Bishop intergranular stress: moduli(p) = law(p + S_r s) (S4 eq. 38).
+
+    The column's mean effective stress p [Pa] is raised by the suction stress ``shift`` = S_r s [Pa] before
+    the law is evaluated, so the stiffness follows the suction; equilibrium (self-weight) is unchanged.
+    With ``shift`` = 0 every number equals the plain law's.
+    """
+
+    law: Any
+    shift: float
+
+    def __call__(self, pressure, *args, **kwargs):
+        return self.law(np.asarray(pressure, dtype=float) + self.shift, *args, **kwargs)
+
+    def derivative(self, pressure):
+        return self.law.derivative(np.asarray(pressure, dtype=float) + self.shift)
+
+    def __getattr__(self, name):
+        return getattr(self.law, name)
+
+
 def column_kwargs(scene: Scene, options: Options) -> dict:
     """Keyword arguments of ``fem.Column`` resolved from the scene's effects and knobs."""
     c, co = scene.column, options.column
@@ -571,8 +599,9 @@ def run_column(scene: Scene, options: Options, law, protocol: str) -> ColumnResu
     times = {}
     t = time.perf_counter()
     Column = _need(fem, "Column")
-    col = _call(Column, law=law, **column_kwargs(scene, options),
-                optional={"gravity": (co.gravity, True), "suction_stress": (co.suction_stress, 0.0)})
+    if "suction" in options.effects:
+        law = SuctionShiftedLaw(law, co.suction_stress)
+    col = _call(Column, law=law, **column_kwargs(scene, options), optional={"gravity": (co.gravity, True)})
     times["build"] = time.perf_counter() - t
     t = time.perf_counter()
     s = _need(fem, "geostatic")(col)
@@ -688,16 +717,36 @@ def run(scene: Scene, *, cache: Cache | str | None = None, scheduler=None, worke
                 st.message = f"{len(bad)}/{len(packs)} cases not ok: " + "; ".join(
                     sorted({f"{c.status}: {c.message}" for c in bad}))[:500]
     if "law" in stages and any(c.ok for c in packs):
-        with _Stage("law", records):
-            fitted = []
+        with _Stage("law", records) as st:
+            fitted, failures = [], []
             for protocol in scene.pack.protocols:
-                law, lr = fit_law(list(packs), protocol, options.law.z_evolution)
+                try:
+                    law, lr = fit_law(list(packs), protocol, options.law.z_evolution)
+                except Exception as exc:  # one protocol's failure is reported, the others go on
+                    failures.append(f"{protocol}: {type(exc).__name__}: {exc}")
+                    continue
                 law_objs[protocol] = law
                 fitted.append(lr)
             laws = tuple(fitted)
+            if failures and not fitted:
+                raise ValueError("; ".join(failures))
+            if failures:
+                st.status, st.message = "partial", "; ".join(failures)
     if "columns" in stages and law_objs:
-        with _Stage("columns", records):
-            columns = tuple(run_column(scene, options, law, protocol) for protocol, law in law_objs.items())
+        with _Stage("columns", records) as st:
+            done, failures = [], []
+            for protocol, law in law_objs.items():
+                try:
+                    done.append(run_column(scene, options, law, protocol))
+                except Unavailable:
+                    raise
+                except Exception as exc:
+                    failures.append(f"{protocol}: {type(exc).__name__}: {exc}")
+            columns = tuple(done)
+            if failures and not done:
+                raise ValueError("; ".join(failures))
+            if failures:
+                st.status, st.message = "partial", "; ".join(failures)
     return Results(
         scene=scene.to_dict(),
         scene_hash=scene.hash,

@@ -386,39 +386,36 @@ RANDOM_PHI = 0.64
 
 
 def _fixed_network(ctx: _Ctx) -> str:
-    """Exponent d ln K / d ln p of a pack whose network is frozen (Hertz: 1/3), if pack provides the study."""
-    import pack
-
-    fn = getattr(pack, "fixed_network_exponent", None)
-    if fn is None:
-        ctx.checks.append(_check("3 moduli", "fixed-network exponent vs 1/3", None, NETWORK_EXPONENT_TOL, detail="pack.fixed_network_exponent not available"))
-        return _note("Fixed-network exponent: not available (pack.fixed_network_exponent does not exist yet).")
-    try:
-        r = ctx.extra.get("fixed_network") or fn(**_fixed_network_args(ctx))
-        e = float(getattr(r, "exponent", r))
-        ctx.checks.append(_check("3 moduli", "fixed-network exponent |n - 1/3|", abs(e - 1 / 3), NETWORK_EXPONENT_TOL, detail=f"n = {e:.4f}"))
-        return f"<p>Fixed-network exponent d ln K / d ln p = {e:.4f} (Hertz: 1/3).</p>"
-    except Exception as exc:
-        ctx.checks.append(_check("3 moduli", "fixed-network exponent vs 1/3", None, NETWORK_EXPONENT_TOL, detail=str(exc)[:200]))
-        return _note(f"Fixed-network exponent failed: {type(exc).__name__}: {exc}")
-
-
-def _fixed_network_args(ctx):
-    return {}
+    """Exponent d ln K / d ln p of one pack whose network is frozen (Hertz: 1/3)."""
+    r = ctx.extra.get("fixed_network")
+    name = "fixed-network exponent |n - 1/3| (worst of K, G)"
+    if not isinstance(r, dict):
+        why = r if isinstance(r, str) else ctx.extra.get("fixed_network_error", "study not run")
+        ctx.checks.append(_check("3 moduli", name, None, NETWORK_EXPONENT_TOL, detail=str(why)[:200]))
+        return _note(f"Fixed-network exponent: not available ({why}).")
+    dev = max(abs(r["bulk_exponent"] - 1 / 3), abs(r["shear_exponent"] - 1 / 3))
+    ctx.checks.append(_check("3 moduli", name, dev, NETWORK_EXPONENT_TOL,
+                             detail=f"n_K = {r['bulk_exponent']:.4f}, n_G = {r['shear_exponent']:.4f}, contacts changed {r['contacts_changed']}"))
+    return (f"<p>Fixed network ({html.escape(r['pack'])}, {r['n']} grains, compressed without "
+            f"contact changes over p = {min(r['pressures']):.3g} to {max(r['pressures']):.3g} Pa): "
+            f"d ln K / d ln p = {r['bulk_exponent']:.4f}, d ln G / d ln p = {r['shear_exponent']:.4f} (Hertz: 1/3); "
+            f"converged {r['converged']}, {r['wall_time']:.1f} s.</p>")
 
 
 def _fcc_wave(ctx: _Ctx) -> str:
     r = ctx.extra.get("fcc")
     if r is None:
-        ctx.checks.append(_check("3 moduli", "FCC wave speed vs lattice theory", None, FCC_WAVE_TOL, detail="study not run"))
-        return _note("FCC wave test: not run.")
+        why = ctx.extra.get("fcc_error", "study not run")
+        ctx.checks.append(_check("3 moduli", "FCC wave speed vs lattice theory", None, FCC_WAVE_TOL, detail=why[:200]))
+        return _note(f"FCC wave test: not available ({why}).")
     if isinstance(r, str):
         ctx.checks.append(_check("3 moduli", "FCC wave speed vs lattice theory", None, FCC_WAVE_TOL, detail=r[:200]))
         return _note(f"FCC wave test: not available ({r})")
     rows = [[m, s, t, abs(s / t - 1)] for m, s, t in r]
     worst = max(row[3] for row in rows)
     ctx.checks.append(_check("3 moduli", "FCC wave speed vs lattice theory (worst mode)", worst, FCC_WAVE_TOL))
-    return "<p>FCC lattice wave test along [001]:</p>" + _table(["mode", "DEM speed [m/s]", "theory [m/s]", "rel. diff"], rows)
+    return ("<p>FCC lattice wave test along [001] (prestressed lattice, overlap/d = 1e-3; theory: Christoffel speed of "
+            "emt.lattice_stiffness):</p>" + _table(["mode", "DEM speed [m/s]", "theory [m/s]", "rel. diff"], rows))
 
 
 # ---- 4 law ---------------------------------------------------------------------------------------------

@@ -29,8 +29,8 @@ def _err(exc: Exception) -> str:
 
 def run_studies(ctx) -> None:
     """Run every study, storing results (or reasons) in ``ctx.extra``."""
-    for name, fn in (("fcc", fcc_wave_study), ("accuracy", accuracy_study), ("hard", hard_cases),
-                     ("column_render", column_render)):
+    for name, fn in (("fcc", fcc_wave_study), ("fixed_network", fixed_network_study), ("accuracy", accuracy_study),
+                     ("hard", hard_cases), ("column_render", column_render)):
         t = time.perf_counter()
         try:
             ctx.extra[name] = fn(ctx)
@@ -40,26 +40,57 @@ def run_studies(ctx) -> None:
         ctx.extra.setdefault("study_times", {})[name] = time.perf_counter() - t
 
 
+FCC_WAVE_CELLS = (2, 2, 24)
+"""Unit cells of the FCC wave-test bar (x, y, propagation z): 24 cells give a path long enough to fit an
+arrival slope beyond the source layers (pack.waves fits from layer 5); 2 x 2 laterally with periodic sides
+is a plane wave. (2, 2, 50) agrees with theory to 5e-4 but takes ~4x longer.)"""
+FCC_OVERLAP_RATIO = 1e-3
+"""Contact overlap / diameter of the prestressed FCC lattice (S4 Sec. 5.1: ~1e-3)."""
+FIXED_NETWORK_STRAINS = (3e-4, 1e-3, 3e-3, 1e-2)
+"""Cumulative volumetric strains [-] of the fixed-network compression: a 10-1000x pressure range whose
+overlaps are dominated by the compression, where Hertz gives K, G ~ p^(1/3) (S4 Sec. 5.2)."""
+
+
 def fcc_wave_study(ctx):
-    """DEM wave speeds of a compressed FCC lattice along [001] vs emt.lattice_stiffness: [(mode, dem, theory)]."""
-    import emt
-    import pack
+    """DEM wave speeds of a prestressed FCC lattice along [001] vs the lattice-theory (Christoffel) speed of
+    emt.lattice_stiffness: [(mode, dem speed, theory speed)] [m/s]."""
+    try:
+        from pack.waves import prestressed_lattice, wave_test
+    except ImportError as exc:
+        return f"pack.waves not available yet ({exc})"
+    grain = ctx.scene.grains.grain()
+    state = prestressed_lattice("fcc", cells=FCC_WAVE_CELLS, diameter=ctx.scene.pack.diameters[1],
+                                overlap_ratio=FCC_OVERLAP_RATIO, grain=grain)
+    tangential = "tangential" in ctx.scene.effects
+    out = []
+    bar = Progress("fcc wave test", 2, enabled=ctx.progress)
+    for mode in ("P", "S"):
+        w = wave_test(state, direction=(0, 0, 1), mode=mode, tangential=tangential)
+        out.append((mode, float(w.speed), float(w.predicted_speed)))
+        bar.update()
+    return out
+
+
+FIXED_NETWORK_CELLS = (3, 3, 3)
+"""FCC cells of the fixed-network pack (108 grains)."""
+FIXED_NETWORK_DISORDER = 1e-6
+"""Relative radius disorder and starting overlap / d of the fixed-network pack: a barely touching,
+slightly disordered network, so the compression dominates every overlap (pack's own test setting)."""
+
+
+def fixed_network_study(ctx):
+    """Exponents of K and G vs p for ONE network compressed without contact changes (pack's
+    fixed_network_scaling on a slightly disordered FCC pack): dict with exponents, pressures [Pa]."""
+    from pack.moduli import fixed_network_scaling
+    from pack.waves import prestressed_lattice
 
     grain = ctx.scene.grains.grain()
-    wave = getattr(pack, "wave_test", None)
-    lat = getattr(emt, "lattice_stiffness", None)
-    if wave is None or lat is None:
-        return "pack.wave_test or emt.lattice_stiffness not available yet"
-    state = pack.lattice("fcc", cells=(FCC_CELLS,) * 3, diameter=ctx.scene.pack.diameters[1])
-    comp = pack.compress(state, grains=grain, pressure=FCC_PRESSURE, protocol="frictionless",
-                         force_tol=ctx.scene.preset.force_tol, max_iterations=ctx.scene.preset.max_iterations)
-    C = np.asarray(lat("fcc", grain, FCC_PRESSURE, tangential=True))
-    rho = grain.density * comp.solid_fraction
-    out = []
-    for mode, c in (("P", C[2, 2]), ("S", C[3, 3])):
-        w = wave(comp.state, direction=(0, 0, 1), mode=mode)
-        out.append((mode, float(w.speed), float(np.sqrt(c / rho))))
-    return out
+    state = prestressed_lattice("fcc", cells=FIXED_NETWORK_CELLS, diameter=ctx.scene.pack.diameters[1],
+                                overlap_ratio=FIXED_NETWORK_DISORDER, radius_disorder=FIXED_NETWORK_DISORDER, grain=grain)
+    r = fixed_network_scaling(state, list(FIXED_NETWORK_STRAINS), tangential="tangential" in ctx.scene.effects)
+    return {"bulk_exponent": r.bulk_exponent, "shear_exponent": r.shear_exponent, "pressures": list(map(float, r.pressure)),
+            "contacts_changed": int(r.contacts_changed), "converged": bool(r.converged), "wall_time": float(r.wall_time),
+            "n": int(state.n), "pack": f"disordered FCC {FIXED_NETWORK_CELLS}"}
 
 
 def _knob_points(ctx, knob, values, base_case: PackCase, quantity="shear"):
@@ -86,22 +117,49 @@ def _knob_points(ctx, knob, values, base_case: PackCase, quantity="shear"):
     pts = []
     for v, r in zip(values, res):
         pts.append({"value": v, "error": abs(getattr(r, quantity) / ref - 1) if np.isfinite(ref) else float("nan"),
-                    "time": sum(r.times.values()) if r.times else float("nan"), "what": f"pack {quantity} modulus",
-                    "status": r.status})
+                    "time": sum(r.times.values()) if r.times else float("nan"),
+                    "what": f"pack {quantity} modulus vs the most accurate setting", "status": r.status, "result": r})
     return pts
 
 
+PROBE_STUDY_SIZE = 50
+"""Grains of the pack used for the probe-strain knob (the strain probe is a Newton solve per probe)."""
+
+
 def accuracy_study(ctx):
-    """Error vs wall time per knob: pack size, force tolerance, probe strain (pack), mesh size (column)."""
+    """Error vs wall time per knob: pack size, force tolerance, probe strain (pack); mesh size and time step
+    (column, fem.study.accuracy_study against closed forms)."""
     scene = ctx.scene
-    base = [c for c in pack_cases(scene) if not c.held_out]
-    base = base[len(base) // 2]
+    base = [c for c in pack_cases(scene) if not c.held_out and c.protocol == "frictionless"] or pack_cases(scene)
+    base = base[-1]  # highest fit pressure: the cheapest relaxation
     n = scene.preset.pack_size
     out = {}
     out["pack_size"] = _knob_points(ctx, "pack_size", [max(50, n // 4), max(100, n // 2), n], base)
     tol = scene.preset.force_tol
     out["force_tol"] = _knob_points(ctx, "force_tol", [tol * 1e2, tol * 1e1, tol, tol * 1e-2], base)
-    out["probe_strain"] = _knob_points(ctx, "probe_strain", [1e-4, 1e-5, 1e-6, 1e-7], base)
+    small = dataclasses.replace(base, n=PROBE_STUDY_SIZE)
+    lin = run_pack_case(small)
+    pts = _knob_points(ctx, "probe_strain", [1e-5, 1e-7], small)
+    for p in pts:  # reference: the linear response, the zero-strain limit of the probe
+        r = p.pop("result")
+        p["error"] = abs(r.shear / lin.shear - 1) if lin.ok else float("nan")
+        p["what"] = f"strain-probe G vs linear response (N = {PROBE_STUDY_SIZE})"
+    out["probe_strain"] = pts
+    try:
+        from fem.study import accuracy_study as fem_accuracy
+
+        fr = fem_accuracy(elements=(25, 50, 100), orders=(1,), dt_fractions=(0.9, 0.45), newmark_steps_per_period=(),
+                          dt_study_elements=100)
+        out["mesh_elements"] = [{"value": r.elements, "error": r.frequency_error, "time": r.geostatic_time + r.modes_time,
+                                 "what": "f1 vs closed form (Hertzian column)"} for r in fr.rows if r.scheme == "central"
+                                and r.dt_fraction == 0.9]
+        out["time_step"] = [{"value": r.dt, "error": r.travel_time_error, "time": r.wave_time,
+                             "what": "S travel time vs closed form"} for r in fr.rows if r.elements == 100]
+    except Exception as exc:
+        ctx.extra["accuracy_error"] = f"column knobs: {_err(exc)}"
+    for knob in out.values():
+        for p in knob:
+            p.pop("result", None)
     return out
 
 

@@ -167,3 +167,28 @@ def test_water_table_below_the_column_reproduces_the_dry_column(tiny_results, ti
     wet = parse_scene(d)
     assert resolve_effects(wet).column.water_table == 2.0 * tiny_scene.column.height
     assert _same_column(_column(results, wet), _column(results, tiny_scene))
+
+
+def test_suction_at_zero_strength_reproduces_the_dry_column(tiny_results, tiny_scene):
+    results, _ = tiny_results
+    d = tiny_scene.to_dict()
+    d["effects"]["enabled"] = d["effects"]["enabled"] + ["suction"]
+    d["effects"].update(suction=0.0, saturation=1.0)
+    assert _same_column(_column(results, parse_scene(d)), _column(results, tiny_scene))
+
+
+def test_suction_stiffens_the_column(tiny_results, tiny_scene):
+    results, _ = tiny_results
+    d = tiny_scene.to_dict()
+    d["effects"]["enabled"] = d["effects"]["enabled"] + ["suction"]
+    d["effects"].update(suction=2e4, saturation=0.5)
+    wet, dry = _column(results, parse_scene(d)), _column(results, tiny_scene)
+    assert wet.shear_speed[0] > dry.shear_speed[0]
+
+
+def test_gravity_off_is_not_silently_ignored(tiny_results, tiny_scene):
+    """fem.Column has no switch for self-weight yet: the stage must say so rather than run with gravity."""
+    results, _ = tiny_results
+    s = _scene_with(tiny_scene, ["tangential", "z_evolution"])
+    with pytest.raises(pipeline.Unavailable, match="gravity"):
+        _column(results, s)

@@ -70,6 +70,12 @@ __all__ = [
     "strain_sweep",
     "PressureScalingResult",
     "fixed_network_scaling",
+    "TheoryRow",
+    "TheoryComparisonResult",
+    "compare_with_theory",
+    "AccuracyRow",
+    "AccuracyStudyResult",
+    "moduli_accuracy_study",
 ]
 
 #: Newton force tolerance of the strain probe when none is given: max residual force / mean normal force.
@@ -547,8 +553,9 @@ def fixed_network_scaling(state: PackState, volumetric_strains, tangential: bool
     state : PackState
         Relaxed starting pack.
     volumetric_strains : sequence of float
-        Cumulative compressive volumetric strains -tr(eps) [-] (each in [0, 0.3)) of the stages; the cell
-        is scaled by (1 - e/3) per axis and re-relaxed (frictionless Newton) between stages.
+        Cumulative compressive volumetric strains -tr(eps) [-] (each in [0, 0.3)), ascending; the cell
+        rows are mapped by (1 - e/3) and the pack re-relaxed by Newton with Hertz normal forces and
+        no-slip tangential springs accumulated from the start state (pack.stiffness.relax_fixed_cell).
     tangential : bool
         Moduli with tangential springs and rotations.
     force_tol : float
@@ -558,8 +565,9 @@ def fixed_network_scaling(state: PackState, volumetric_strains, tangential: bool
 
     Notes
     -----
-    Only the pairs touching at the start interact (``fixed_contacts``); compression never opens them,
-    so the network is unchanged and, the contacts being Hertzian, K and G follow p^(1/3) once the overlaps
+    Only the pairs touching at the start interact (``fixed_contacts``); the no-slip springs keep the
+    network from rearranging, so it is unchanged (``contacts_changed`` counts any start contact that
+    opened anyway) and, the contacts being Hertzian, K and G follow p^(1/3) once the overlaps
     are dominated by the compression (S4 Sec. 5.2: "in the case of constant structure, G and K both vary
     as p^(1/3)").
     """
@@ -567,22 +575,24 @@ def fixed_network_scaling(state: PackState, volumetric_strains, tangential: bool
     strains = np.asarray(volumetric_strains, dtype=float)
     if np.any(strains < 0) or np.any(strains >= 0.3):
         raise ValueError(f"volumetric_strains = {strains.tolist()!r} is outside the allowed range [0, 0.3)")
-    start_contacts = fast_contacts(state)
-    pairs0 = set(zip(start_contacts.i.tolist(), start_contacts.j.tolist()))
-    current = state
-    done = 0.0
+    d_mean = 2.0 * float(np.mean(state.radii))
+    # one network for the whole path: only the start contacts interact, tangential springs (no slip)
+    # accumulate from the start, Newton continues from the previous step's solution
+    pn = prepare_probe(state, tangential=True, margin=0.01 * d_mean, fixed_contacts=True)
+    pairs0 = set(zip(pn.i.tolist(), pn.j.tolist()))
+    done, q = 0.0, None
     pressures, bulks, shears, zs = [], [], [], []
     ok = True
     changed = 0
     suppressed = 0
-    d_mean = 2.0 * float(np.mean(state.radii))
+    current = state
     for e in strains:
         for sub in np.linspace(done, e, steps_per_stage + 1)[1:]:
-            step = (1.0 - sub / 3.0) / (1.0 - done / 3.0) - 1.0
-            if step != 0.0:
-                pn = prepare_probe(current, tangential=False, margin=0.01 * d_mean, fixed_contacts=True)
-                res, _ = relax_fixed_cell(pn, step * np.eye(3), force_tol=force_tol, max_iterations=100)
+            if sub > 0:
+                res, _ = relax_fixed_cell(pn, (-sub / 3.0) * np.eye(3), force_tol=force_tol, max_iterations=100,
+                                          start=q)
                 ok &= res.converged
+                q = res.displacements
                 current = res.state
             done = sub
         c = fast_contacts(current)
@@ -600,3 +610,217 @@ def fixed_network_scaling(state: PackState, volumetric_strains, tangential: bool
                                  bulk_exponent=_exponent(p, k), shear_exponent=_exponent(p, g),
                                  contacts_changed=int(changed), suppressed_contacts=int(suppressed),
                                  converged=bool(ok), wall_time=time.perf_counter() - t0)
+
+
+# ----------------------------------------------------------------------------------------------------
+# Comparison with effective medium theory
+# ----------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TheoryRow:
+    """Moduli of one pack next to the EMT models evaluated at the pack's own p, phi, Z. All moduli [Pa].
+
+    Attributes
+    ----------
+    label : str
+    pressure : float
+        [Pa].
+    solid_fraction : float
+        [-].
+    coordination : float
+        Mechanical Z, rattlers removed iteratively (``pack.contact_network``) [-].
+    bulk_rough, shear_rough : float
+        Pack linear response with Mindlin tangential springs (no slip) and rotations.
+    bulk_smooth, shear_smooth : float
+        Pack linear response with normal springs only.
+    hertz_mindlin, walton_rough, walton_smooth, digby, pair_fluctuation : emt.Moduli
+        emt models (pair fluctuation: NaN below its validity limit Z ~ 5.1).
+    """
+
+    label: str
+    pressure: float
+    solid_fraction: float
+    coordination: float
+    bulk_rough: float
+    shear_rough: float
+    bulk_smooth: float
+    shear_smooth: float
+    hertz_mindlin: object
+    walton_rough: object
+    walton_smooth: object
+    digby: object
+    pair_fluctuation: object
+
+
+@dataclass(frozen=True)
+class TheoryComparisonResult:
+    """Pack moduli against EMT (no tuning).
+
+    Attributes
+    ----------
+    rows : tuple of TheoryRow
+    digby_bond_ratio : float
+        Bonded radius ratio a/R given to Digby's model [-] (an input, not fitted).
+    wall_time : float
+        [s].
+    """
+
+    rows: tuple
+    digby_bond_ratio: float
+    wall_time: float
+
+    def table(self) -> list[tuple]:
+        """Rows as plain tuples: (label, p, phi, Z, K_rough, G_rough, K_smooth, G_smooth, then K, G of
+        Hertz-Mindlin, Walton rough, Walton smooth, Digby, pair fluctuation)."""
+        out = []
+        for r in self.rows:
+            out.append((r.label, r.pressure, r.solid_fraction, r.coordination, r.bulk_rough, r.shear_rough,
+                        r.bulk_smooth, r.shear_smooth,
+                        *[float(v) for m in (r.hertz_mindlin, r.walton_rough, r.walton_smooth, r.digby,
+                                             r.pair_fluctuation) for v in (m.bulk, m.shear)]))
+        return out
+
+
+def compare_with_theory(states, labels=None, digby_bond_ratio: float = 0.01) -> TheoryComparisonResult:
+    """K and G of relaxed packs (linear response, rough and smooth) next to EMT at each pack's p, phi, Z.
+
+    Parameters
+    ----------
+    states : sequence of PackState
+        Relaxed packs (single material: the first grain is used for the EMT models).
+    labels : sequence of str, optional
+        Row labels (e.g. protocol and target pressure).
+    digby_bond_ratio : float
+        Digby's initial bonded radius ratio a/R [-], in [0, 1) (an input of the model, not fitted).
+
+    Notes
+    -----
+    Models (emt): Hertz-Mindlin with no_slip_fraction = 1, Walton rough and smooth, Digby, and the
+    Jenkins et al. (2005) pair-fluctuation closed form (frictionless; NaN below Z ~ 5.1). The pack's
+    "rough" moduli use Mindlin no-slip springs on every contact, its "smooth" ones normal springs only.
+    """
+    import emt
+    from pack.network import contact_network
+
+    t0 = time.perf_counter()
+    rows = []
+    labels = list(labels) if labels is not None else [f"pack {k}" for k in range(len(states))]
+    for lab, s in zip(labels, states):
+        rough = moduli(s, tangential=True)
+        smooth = moduli(s, tangential=False)
+        net = contact_network(s)
+        z = float(net.coordination)
+        phi = float(s.solid_fraction)
+        p = rough.pressure
+        g = s.grains[0]
+        rows.append(TheoryRow(
+            label=str(lab), pressure=p, solid_fraction=phi, coordination=z,
+            bulk_rough=rough.bulk, shear_rough=rough.shear, bulk_smooth=smooth.bulk, shear_smooth=smooth.shear,
+            hertz_mindlin=emt.hertz_mindlin_moduli(g, p, phi, z, no_slip_fraction=1.0),
+            walton_rough=emt.walton_moduli(g, p, phi, z, variant="rough"),
+            walton_smooth=emt.walton_moduli(g, p, phi, z, variant="smooth"),
+            digby=emt.digby_moduli(g, p, phi, z, digby_bond_ratio),
+            pair_fluctuation=emt.pair_fluctuation_moduli(g, p, phi, z, on_invalid="nan")))
+    return TheoryComparisonResult(rows=tuple(rows), digby_bond_ratio=digby_bond_ratio,
+                                  wall_time=time.perf_counter() - t0)
+
+
+# ----------------------------------------------------------------------------------------------------
+# Accuracy costs time: strain probe against the linear response
+# ----------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class AccuracyRow:
+    """One strain-probe setting against the linear-response reference.
+
+    Attributes
+    ----------
+    force_tol : float
+        Newton tolerance [-].
+    strain : float
+        Probe amplitude [-].
+    bulk_error, shear_error : float
+        |K/K_ref - 1|, |G/G_ref - 1| [-].
+    stiffness_error : float
+        max |C - C_ref| / max |C_ref| [-].
+    newton_iterations : int
+        Summed over the 12 probes.
+    converged : bool
+    wall_time : float
+        [s].
+    """
+
+    force_tol: float
+    strain: float
+    bulk_error: float
+    shear_error: float
+    stiffness_error: float
+    newton_iterations: int
+    converged: bool
+    wall_time: float
+
+
+@dataclass(frozen=True)
+class AccuracyStudyResult:
+    """Error and wall time of the strain probe, and time of the linear response itself.
+
+    Attributes
+    ----------
+    rows : tuple of AccuracyRow
+    reference_wall_time : float
+        Linear response with the geometric term (the probe's exact tangent) [s].
+    network_wall_time : float
+        Linear response without it [s].
+    reference_solver : str
+        "direct" or "cg".
+    grains : int
+    tangential : bool
+    """
+
+    rows: tuple
+    reference_wall_time: float
+    network_wall_time: float
+    reference_solver: str
+    grains: int
+    tangential: bool
+
+
+def moduli_accuracy_study(state: PackState, force_tols=(1e-4, 1e-6, 1e-8, 1e-10), strains=(1e-8, 1e-7, 1e-6, 1e-5),
+                          tangential: bool = True) -> AccuracyStudyResult:
+    """Strain-probe error against the linear response over force tolerances x amplitudes, with wall times.
+
+    Parameters
+    ----------
+    state : PackState
+        Relaxed pack.
+    force_tols : sequence of float
+        Newton tolerances [-].
+    strains : sequence of float
+        Probe amplitudes [-].
+    tangential : bool
+        Tangential springs and rotations.
+
+    Notes
+    -----
+    The reference is the linear response WITH the geometric term, the exact tangent of the stress the
+    probe measures (module docstring); the network-only linear response is timed too.
+    """
+    t0 = time.perf_counter()
+    ref = moduli(state, tangential=tangential, geometric_stiffness=True)
+    t1 = time.perf_counter()
+    moduli(state, tangential=tangential)
+    t2 = time.perf_counter()
+    rows = []
+    scale = np.max(np.abs(ref.stiffness))
+    for tol in force_tols:
+        for a in strains:
+            m = moduli(state, method="strain-probe", tangential=tangential, strain=a, force_tol=tol)
+            rows.append(AccuracyRow(force_tol=float(tol), strain=float(a), bulk_error=abs(m.bulk / ref.bulk - 1),
+                                    shear_error=abs(m.shear / ref.shear - 1),
+                                    stiffness_error=float(np.max(np.abs(m.stiffness - ref.stiffness)) / scale),
+                                    newton_iterations=m.iterations, converged=m.converged, wall_time=m.wall_time))
+    return AccuracyStudyResult(rows=tuple(rows), reference_wall_time=t1 - t0, network_wall_time=t2 - t1,
+                               reference_solver="direct" if ref.iterations == 1 else "cg", grains=state.n,
+                               tangential=tangential)

@@ -766,6 +766,8 @@ class FixedCellRelaxResult:
         max |net force| / mean normal force, or max |torque| / (mean normal force * mean radius) [-].
     tolerance : float
         Tolerance applied: max(force_tol, round-off floor 10 eps L / median overlap) [-].
+    displacements : ndarray, shape (N, dpg)
+        Non-affine displacements [m] (and rotations [rad]) from the affinely strained start state.
     iterations : int
         Newton iterations.
     factorizations : int
@@ -784,6 +786,7 @@ class FixedCellRelaxResult:
     converged: bool
     residual: float
     tolerance: float
+    displacements: np.ndarray
     iterations: int
     factorizations: int
     linear_iterations: int
@@ -795,7 +798,7 @@ class FixedCellRelaxResult:
 
 def relax_fixed_cell(pn: ProbeNetwork, strain: np.ndarray, friction: float | None = None,
                      force_tol: float = 1e-9, max_iterations: int = 50, lu=None,
-                     solver: str = "auto") -> tuple[FixedCellRelaxResult, object]:
+                     solver: str = "auto", start: np.ndarray | None = None) -> tuple[FixedCellRelaxResult, object]:
     """Apply the affine strain (3x3 [-]) to the start state of ``pn`` and relax at fixed cell by Newton.
 
     Parameters
@@ -815,6 +818,9 @@ def relax_fixed_cell(pn: ProbeNetwork, strain: np.ndarray, friction: float | Non
         A Jacobian solver to start from (reused across probes while Newton converges fast).
     solver : {"auto", "direct", "cg"}
         Linear solver of the Newton steps (:class:`LinearSolver`).
+    start : ndarray, shape (N, dpg), optional
+        Non-affine displacements/rotations to start Newton from (``displacements`` of a previous result
+        on the same ProbeNetwork: continuation along a strain path).
 
     Returns
     -------
@@ -829,7 +835,7 @@ def relax_fixed_cell(pn: ProbeNetwork, strain: np.ndarray, friction: float | Non
     cell = np.asarray(state.cell, dtype=float) @ (np.eye(3) + strain).T
     n_g = state.n
     dpg = 6 if pn.rotations else 3
-    q = np.zeros(n_g * dpg)
+    q = np.zeros(n_g * dpg) if start is None else np.asarray(start, dtype=float).ravel().copy()
     r_mean = float(np.mean(state.radii))
 
     def unpack(qv):
@@ -892,7 +898,7 @@ def relax_fixed_cell(pn: ProbeNetwork, strain: np.ndarray, friction: float | Non
     made = int(np.sum(ev.touching & ~pn.initial))
     lost = int(np.sum(~ev.touching & pn.initial))
     out = FixedCellRelaxResult(state=new_state, stress=ev.stress, converged=bool(res <= tol), residual=res,
-                               tolerance=tol,
+                               tolerance=tol, displacements=q.reshape(n_g, dpg).copy(),
                                iterations=it, factorizations=nfac, linear_iterations=linear_its, contacts_made=made, contacts_lost=lost,
                                sliding=int(np.sum(ev.sliding)), wall_time=time.perf_counter() - t0)
     return out, lu

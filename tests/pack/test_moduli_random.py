@@ -1,0 +1,107 @@
+"""Moduli of random frictionless packs prepared by pack.compress (pack.moduli on real packs)."""
+
+import numpy as np
+import pytest
+
+import emt
+from emt import GLASS
+import pack
+from pack.moduli import compare_with_theory, fixed_network_scaling, moduli, moduli_accuracy_study
+from pack.state import contact_stiffness
+from pack.stiffness import fast_contacts, find_rattlers
+
+#: Target pressure of the test packs [Pa] (100 kPa, the middle of the 10 kPa - 10 MPa range).
+PRESSURE = 1e5
+SEED = 1
+#: CI pack size; the brief's 2000-grain check is the slow variant below.
+N_CI = 500
+N_SLOW = 2000
+#: Round-off of two evaluations of the same contact sums.
+ROUND_OFF = 1e-11
+#: Linear response vs a 1e-7 strain probe: the brief's 1e-4 relative agreement.
+PROBE_AGREEMENT = 1e-4
+#: Fixed-network exponent within 0.01 of 1/3 (brief).
+EXPONENT_TOLERANCE = 0.01
+
+
+def prepared(n, pressure=PRESSURE, seed=SEED):
+    r = pack.compress(pack.random_pack(n=n, seed=seed), grains=GLASS, pressure=pressure)
+    assert r.converged
+    return r.state
+
+
+@pytest.fixture(scope="module")
+def random_pack():
+    return prepared(N_CI)
+
+
+def rel(a, b):
+    return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
+
+
+def test_affine_tensor_equals_emt_affine_stiffness_on_own_contacts(random_pack):
+    s = random_pack
+    c = fast_contacts(s)
+    _, k_n, k_t = contact_stiffness(s, c)
+    _, keep = find_rattlers(s.n, c.i, c.j, 2)          # moduli() drops rattlers' contacts (reported)
+    ref = emt.affine_stiffness(c.normal[keep], np.linalg.norm(c.branch[keep], axis=1), k_n[keep], k_t[keep], s.volume)
+    m = moduli(s, tangential=True)
+    assert m.removed.removed_contacts == int(np.sum(~keep))
+    assert rel(m.affine, ref) < ROUND_OFF
+
+
+@pytest.mark.parametrize("tangential", [True, False])
+def test_relaxed_is_below_affine(random_pack, tangential):
+    m = moduli(random_pack, tangential=tangential)
+    eig = np.linalg.eigvalsh(m.affine - m.stiffness)
+    assert eig.min() > -ROUND_OFF * np.abs(m.affine).max()
+
+
+@pytest.mark.parametrize("tangential", [True, False])
+def test_probe_matches_linear_response(random_pack, tangential):
+    lr = moduli(random_pack, tangential=tangential, geometric_stiffness=True)
+    pr = moduli(random_pack, method="strain-probe", tangential=tangential, strain=1e-7)
+    assert pr.converged and lr.converged
+    assert rel(pr.stiffness, lr.stiffness) < PROBE_AGREEMENT
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("tangential", [True, False])
+def test_probe_matches_linear_response_2000_grains(tangential):
+    s = prepared(N_SLOW)
+    lr = moduli(s, tangential=tangential, geometric_stiffness=True)
+    pr = moduli(s, method="strain-probe", tangential=tangential, strain=1e-7)
+    assert pr.converged and lr.converged
+    assert rel(pr.stiffness, lr.stiffness) < PROBE_AGREEMENT
+
+
+def test_rattlers_are_reported(random_pack):
+    m = moduli(random_pack, tangential=False)
+    c = fast_contacts(random_pack)
+    rattler, _ = find_rattlers(random_pack.n, c.i, c.j, 4)
+    assert m.removed.rattlers.tolist() == np.nonzero(rattler)[0].tolist()
+    assert "fewer than 4 contacts" in m.removed.rule
+
+
+def test_fixed_network_exponent_is_one_third(random_pack):
+    """One random network compressed ~1e5 -> 1.5e7 Pa without contact changes (local slopes settle at 1/3
+    once the compression dominates the initial overlaps; the fit starts after the first stage)."""
+    r = fixed_network_scaling(random_pack, [1e-3, 3e-3, 1e-2, 2e-2])
+    assert r.contacts_changed == 0
+    assert r.converged
+    assert abs(r.bulk_exponent - 1 / 3) < EXPONENT_TOLERANCE
+    assert abs(r.shear_exponent - 1 / 3) < EXPONENT_TOLERANCE
+
+
+def test_compare_with_theory_reports_every_model(random_pack):
+    t = compare_with_theory([random_pack], ["frictionless 1e5 Pa"])
+    row = t.table()[0]
+    assert len(row) == 18
+    assert np.all(np.isfinite(row[1:16]))      # pair fluctuation may be NaN below Z ~ 5.1
+
+
+def test_accuracy_study_rows(random_pack):
+    a = moduli_accuracy_study(random_pack, force_tols=(1e-6, 1e-10), strains=(1e-7,))
+    assert len(a.rows) == 2
+    # a tighter Newton tolerance cannot be less accurate at the same amplitude
+    assert a.rows[1].stiffness_error <= a.rows[0].stiffness_error * (1 + 1e-6)

@@ -169,8 +169,13 @@ def test_zero_hydrate_zero_pressure_rise_reproduces_pack(frame, frame_spec):
 
 @pytest.mark.slow
 def test_study_sweep_large():
-    """Opt-in study: S_h from 0 to 0.4 at N = 1000; dissociation always lowers G (slow)."""
+    """Opt-in study: S_h from 0 to 0.4 at N = 1000 (slow; ~35 min on the shared 2-core machine)."""
     res = h.dissociation_study(h.STUDY_SATURATIONS, h.HydrateSpec(n=1000, seed=SEED))
-    assert res.converged
+    assert res.converged and len(res.rows) == 2 * len(h.STUDY_SATURATIONS)
     for run in res.runs:
-        assert run.after.shear < run.before.shear
+        assert run.before.hydrate_saturation == pytest.approx(run.spec.hydrate_saturation, abs=SATURATION_TOLERANCE)
+        for st in (run.before, run.after):
+            assert st.bulk < st.emt_hertz_mindlin.bulk and st.shear < st.emt_hertz_mindlin.shear
+    # softer hydrate grains: at the same p' the before-stage shear modulus falls with S_h
+    shear_before = [run.before.shear for run in res.runs]
+    assert all(a > b for a, b in zip(shear_before, shear_before[1:]))

@@ -29,14 +29,19 @@ DEFAULT_CACHE = ".emtcal-cache"
 
 
 def _cache_dir(args) -> Path:
-    return Path(args.cache or os.environ.get("EMTCAL_CACHE") or DEFAULT_CACHE)
+    """--cache, else $EMTCAL_CACHE, else OUT/cache (report, run), else .emtcal-cache (sweep)."""
+    if args.cache or os.environ.get("EMTCAL_CACHE"):
+        return Path(args.cache or os.environ["EMTCAL_CACHE"])
+    out = getattr(args, "out", None)
+    return Path(out) / "cache" if out else Path(DEFAULT_CACHE)
 
 
 def _common(p: argparse.ArgumentParser, out_default: str | None) -> None:
     if out_default is not None:
         p.add_argument("--out", default=out_default, metavar="DIR", help=f"output directory (default: {out_default})")
     p.add_argument("--cache", metavar="DIR", default=None,
-                   help=f"cache of finished cases (default: $EMTCAL_CACHE or {DEFAULT_CACHE})")
+                   help="cache of finished cases (default: $EMTCAL_CACHE, else "
+                   + ("OUT/cache" if out_default is not None else DEFAULT_CACHE) + ")")
     p.add_argument("--no-cache", action="store_true", help="compute every case, read and write no cache")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="local worker processes (default: CPU count; 1 = serial)")

@@ -54,14 +54,18 @@ RANDOM_CLOSE_PACKING_FRACTION = 0.64
 EMT-only section when no pack result exists."""
 ISOSTATIC_COORDINATION = 6.0
 """Mechanical coordination of an isostatic frictionless sphere pack, Z = 2d [-] (Alexander 1998)."""
-DIGBY_BOND_RATIO = 0.5
-"""Bonded-to-contact radius ratio a/b used to illustrate Digby's model between its smooth (0) and rough (1)
-limits [-]."""
+DIGBY_BOND_RATIO = 0.01
+"""Initial bonded radius per grain radius a/R [-] used to illustrate Digby's model: comparable with the
+Hertzian contact radius b/R ~ 0.01-0.03 of glass at 1e4-1e6 Pa, so the curve sits between Digby's smooth
+(a = 0, Walton smooth) and fully bonded limits."""
 
 
 REFERENCE_REFINEMENT = 4
 """Mesh refinement (with quadratic elements) of the reference column whose modal frequencies the scene's
 column is compared with."""
+REFERENCE_NEWTON_TOL = 1e-8
+"""Geostatic Newton tolerance of the reference column when the default stalls at round-off: modal
+frequencies depend on the stress only through the moduli, so 1e-8 is far below the compared error."""
 
 
 class Unavailable(RuntimeError):
@@ -169,7 +173,7 @@ EMT_MODELS = (
     ("hertz_mindlin", "Hertz–Mindlin (no slip)"),
     ("walton_rough", "Walton rough"),
     ("walton_smooth", "Walton smooth"),
-    ("digby", f"Digby (a/b = {DIGBY_BOND_RATIO:g})"),
+    ("digby", f"Digby (a/R = {DIGBY_BOND_RATIO:g})"),
     ("pair_fluctuation", "Pair fluctuation (Jenkins et al. 2005)"),
 )
 
@@ -622,7 +626,11 @@ def run_column(scene: Scene, options: Options, law, protocol: str) -> ColumnResu
             # reference: the same column on a mesh REFERENCE_REFINEMENT times finer with quadratic elements
             # (no closed form exists for a law-driven, depth-dependent column)
             fine = dataclasses.replace(col, elements=col.elements * REFERENCE_REFINEMENT, order=2)
-            ex = fem.modes(fem.geostatic(fine), k=c.modes).frequencies
+            sf = fem.geostatic(fine)
+            if not sf.converged:  # the fine mesh's Newton stalls at round-off; a looser tolerance is plenty
+                sf = _call(fem.geostatic, fine, optional={"tolerance": (REFERENCE_NEWTON_TOL, None)})
+                msg.append(f"reference mesh: geostatic tolerance {REFERENCE_NEWTON_TOL:g}")
+            ex = fem.modes(sf, k=c.modes).frequencies
         exact = tuple(np.asarray(ex, float).tolist())
     except Unavailable as exc:
         msg.append(str(exc))

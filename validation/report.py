@@ -347,11 +347,13 @@ def section_moduli(ctx: _Ctx) -> str:
         ax[2].plot(Z, G / pa ** (1 / 3), mk + "r", mfc="none", label=f"{proto} G/p^(1/3)")
         ax[3].plot(Z, G / K, mk + "k", mfc="none", label=f"pack {proto}")
         th = emt_moduli(grain, pa, phi, Z)
-        for k, m in th.items():
+        ls = "-" if proto == "frictionless" else "--"
+        for idx, (k, m) in enumerate(th.items()):
             if isinstance(m, str):
                 continue
-            ax[0].loglog(pa, np.broadcast_to(m.bulk, pa.shape), "-", lw=1, label=f"{labels[k]}" if proto == next(iter(with_mod)) else None)
-            ax[1].loglog(pa, np.broadcast_to(m.shear, pa.shape), "-", lw=1, label=f"{labels[k]}" if proto == next(iter(with_mod)) else None)
+            lab = f"{labels[k]} ({proto} state)"
+            ax[0].loglog(pa, np.broadcast_to(m.bulk, pa.shape), ls, color=f"C{idx}", lw=1, label=lab)
+            ax[1].loglog(pa, np.broadcast_to(m.shear, pa.shape), ls, color=f"C{idx}", lw=1, label=lab)
             for i, p in enumerate(ps):
                 theory_rows.append([proto, p, labels[k], float(np.broadcast_to(m.bulk, pa.shape)[i]) / K[i],
                                     float(np.broadcast_to(m.shear, pa.shape)[i]) / G[i]])
@@ -360,14 +362,15 @@ def section_moduli(ctx: _Ctx) -> str:
     if allZ:
         zz = np.linspace(max(min(allZ) - 0.5, 3.5), max(allZ) + 0.5, 40)
         th = emt_moduli(grain, 1e5, RANDOM_PHI, zz)
-        for k, m in th.items():
+        for idx, (k, m) in enumerate(th.items()):
             if not isinstance(m, str):
-                ax[3].plot(zz, np.broadcast_to(m.shear / m.bulk, zz.shape), "-", lw=1, label=labels[k])
+                ax[3].plot(zz, np.broadcast_to(m.shear / m.bulk, zz.shape), "-", color=f"C{idx}", lw=1,
+                           label=labels[k] + (" (p = 1e5 Pa)" if k == "digby" else ""))
     for a, (x, y) in zip(ax, (("p [Pa]", "K [Pa]"), ("p [Pa]", "G [Pa]"), ("Z [-]", "modulus / p^(1/3) [Pa^(2/3)]"), ("Z [-]", "G/K [-]"))):
         a.set_xlabel(x)
         a.set_ylabel(y)
         a.grid(True, alpha=0.3)
-        a.legend(fontsize=6)
+        a.legend(fontsize=5)
     parts.append(_img(fig))
     parts.append("<p>Theory / pack ratio at each pack's own (p, phi, Z):</p>" + _table(["protocol", "p [Pa]", "model", "K theory/pack", "G theory/pack"], theory_rows))
     # relaxed <= affine, every case
@@ -541,14 +544,22 @@ def section_accuracy(ctx: _Ctx) -> str:
     fig, ax = plt.subplots(figsize=(7, 5))
     rows = []
     for knob, pts in acc.items():
-        t = [x["time"] for x in pts]
-        e = [x["error"] for x in pts]
-        ax.loglog(t, np.maximum(e, 1e-16), "o-", label=knob)
+        shown = [x for x in pts if np.isfinite(x["error"]) and x["error"] > 0]  # the reference itself has error 0
+        ax.loglog([x["time"] for x in shown], [x["error"] for x in shown], "o-", label=knob)
+        for x in shown:
+            ax.annotate(_fmt(x["value"]), (x["time"], x["error"]), fontsize=6)
         for x in pts:
-            ax.annotate(_fmt(x["value"]), (x["time"], max(x["error"], 1e-16)), fontsize=6)
             rows.append([knob, x["value"], x["error"], x["time"], x.get("what", "")])
+    res = ctx.results
+    for lr in res.laws:  # the preset itself: its end-to-end error (held-out) and its pipeline wall time
+        ho = [abs(v) for v in lr.held_out_error_bulk + lr.held_out_error_shear]
+        if ho:
+            ax.loglog([res.wall_time], [max(ho)], "k*", ms=12)
+            ax.annotate(f"preset {ctx.scene.preset.name} ({lr.protocol})", (res.wall_time, max(ho)), fontsize=7)
+            rows.append([f"preset {ctx.scene.preset.name}", lr.protocol, max(ho), res.wall_time,
+                         "law held-out error vs pipeline wall time"])
     ax.set_xlabel("wall time [s] (shared 2-core machine)")
-    ax.set_ylabel("relative error vs the most accurate setting")
+    ax.set_ylabel("relative error (reference: see table)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7)
     return _img(fig) + _table(["knob", "value", "rel. error", "wall time [s]", "error of"], rows)

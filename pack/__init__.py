@@ -37,3 +37,10 @@ from pack.waves import (  # noqa: E402  (engineer D: DEM wave tests in lattices)
     wave_disorder_study,
     wave_test,
 )
+from pack.moduli import (  # noqa: E402  (engineer D: theory comparison, accuracy study, p-scaling)
+    AccuracyStudyResult,
+    TheoryComparisonResult,
+    compare_with_theory,
+    moduli_accuracy_study,
+    reprepared_scaling,
+)

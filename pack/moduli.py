@@ -70,6 +70,7 @@ __all__ = [
     "strain_sweep",
     "PressureScalingResult",
     "fixed_network_scaling",
+    "reprepared_scaling",
     "TheoryRow",
     "TheoryComparisonResult",
     "compare_with_theory",
@@ -824,3 +825,29 @@ def moduli_accuracy_study(state: PackState, force_tols=(1e-4, 1e-6, 1e-8, 1e-10)
     return AccuracyStudyResult(rows=tuple(rows), reference_wall_time=t1 - t0, network_wall_time=t2 - t1,
                                reference_solver="direct" if ref.iterations == 1 else "cg", grains=state.n,
                                tangential=tangential)
+
+
+def reprepared_scaling(states, tangential: bool = True) -> PressureScalingResult:
+    """Effective pressure exponent of packs prepared separately at each pressure (contacts free to change).
+
+    Parameters
+    ----------
+    states : sequence of PackState
+        Relaxed packs of the same protocol at different pressures (e.g. ``pack.compress`` outputs).
+    tangential : bool
+        Moduli with tangential springs and rotations.
+
+    Notes
+    -----
+    Z grows with p along such a series, so the fitted exponent exceeds the fixed-network 1/3
+    (S4 Sec. 5.2, eq. 34 and Fig. 5).
+    """
+    t0 = time.perf_counter()
+    ms = [moduli(s, tangential=tangential) for s in states]
+    p = np.array([m.pressure for m in ms])
+    k = np.array([m.bulk for m in ms])
+    g = np.array([m.shear for m in ms])
+    z = np.array([2.0 * m.contacts / (s.n - m.removed.rattler_count) for m, s in zip(ms, states)])
+    return PressureScalingResult(pressure=p, bulk=k, shear=g, coordination=z, bulk_exponent=_exponent(p, k),
+                                 shear_exponent=_exponent(p, g), contacts_changed=0, suppressed_contacts=0,
+                                 converged=all(m.converged for m in ms), wall_time=time.perf_counter() - t0)

@@ -33,6 +33,28 @@ U = 1/2 q^T H q + q^T F e + 1/2 V e^T C_affine e for the grain dofs q and the Vo
 Voigt order 11, 22, 33, 23, 13, 12 with engineering shear strains (gamma_23 = 2 epsilon_23), the
 convention of ``emt.affine_stiffness``.
 
+Strain-probe model (:func:`relax_fixed_cell`)
+--------------------------------------------
+The model, for the pairs that may touch during a probe:
+
+- normal: full nonlinear Hertz, f_n = 4/3 E* sqrt(R*) delta^(3/2) with the current overlap (emt.contact);
+- tangential (only on contacts present at the start of the probe, when ``tangential``): a linear
+  Mindlin spring of the start stiffness k_t0 = 8 G* a_0 loaded by the tangential part of the relative
+  contact-point displacement accumulated since the start,
+  s = (l - l_0) - (a_i theta_i + a_j theta_j) x n, f_t = -k_t0 P s;
+- with ``friction`` mu: Coulomb cap |f_t| <= mu f_n (the contact then counts as sliding); without it the
+  springs never slide;
+- contacts made during the probe get the Hertz normal force only (no tangential spring); contacts lost
+  carry no force.
+
+Newton: the residual is the net force and torque on every free grain; the Jacobian is the stiffness
+matrix of pack.stiffness.assemble_stiffness at the current configuration with the geometric
+(prestress) term, i.e. the exact Hessian of the Hertz energy plus the tangential springs. The
+factorisation is reused while the residual falls by at least a factor 4 per iteration (modified
+Newton) and refreshed otherwise; a backtracking line search on the residual norm, and a
+Levenberg-Marquardt shift (1e-8 x mean diagonal, x10 per failure) when no step length reduces the
+residual (contacts opening, grains turning into rattlers).
+
 References
 ----------
 S4 eqs. 20-22 and 24-27. Makse, Gland, Johnson & Schwartz (2004), Phys. Rev. E 70, 061302, Sec. IV
@@ -42,9 +64,8 @@ E 74, 016118, eq. 9 (non-affine correction C = C_Born - Xi^T H^-1 Xi / V).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import time
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
@@ -566,28 +587,7 @@ def _pin_floppy_spins(h: sp.csc_matrix, kept_dofs: np.ndarray) -> tuple[sp.csc_m
 # ----------------------------------------------------------------------------------------------------
 # Nonlinear contact forces and Newton relaxation at fixed cell (the strain probe's re-relaxation)
 # ----------------------------------------------------------------------------------------------------
-_PROBE_DOC = """Nonlinear contact forces and a Newton relaxation at fixed cell (used by the strain probe).
 
-Private to pack.moduli (owned with it). The model, for the pairs that may touch during a probe:
-
-- normal: full nonlinear Hertz, f_n = 4/3 E* sqrt(R*) delta^(3/2) with the current overlap (emt.contact);
-- tangential (only on contacts present at the start of the probe, when ``tangential``): a linear
-  Mindlin spring of the start stiffness k_t0 = 8 G* a_0 loaded by the tangential part of the relative
-  contact-point displacement accumulated since the start,
-  s = (l - l_0) - (a_i theta_i + a_j theta_j) x n, f_t = -k_t0 P s;
-- with ``friction`` mu: Coulomb cap |f_t| <= mu f_n (the contact then counts as sliding); without it the
-  springs never slide;
-- contacts made during the probe get the Hertz normal force only (no tangential spring); contacts lost
-  carry no force.
-
-Newton: the residual is the net force and torque on every free grain; the Jacobian is the stiffness
-matrix of pack.stiffness.assemble_stiffness at the current configuration with the geometric
-(prestress) term, i.e. the exact Hessian of the Hertz energy plus the tangential springs. The
-factorisation is reused while the residual falls by at least a factor 4 per iteration (modified
-Newton) and refreshed otherwise; a backtracking line search on the residual norm, and a
-Levenberg-Marquardt shift (1e-8 x mean diagonal, x10 per failure) when no step length reduces the
-residual (contacts opening, grains turning into rattlers).
-"""
 
 
 

@@ -105,3 +105,14 @@ def test_accuracy_study_rows(random_pack):
     assert len(a.rows) == 2
     # a tighter Newton tolerance cannot be less accurate at the same amplitude
     assert a.rows[1].stiffness_error <= a.rows[0].stiffness_error * (1 + 1e-6)
+
+
+@pytest.mark.slow
+def test_reprepared_packs_have_a_larger_exponent_than_a_fixed_network():
+    """Packs compressed separately to 1e4, 1e5, 1e6 Pa gain contacts with p (S4 eq. 34), so their fitted
+    exponent exceeds 1/3 by more than the fixed-network tolerance."""
+    from pack.moduli import reprepared_scaling
+    r = reprepared_scaling([prepared(N_CI, pressure=p) for p in (1e4, 1e5, 1e6)])
+    assert np.all(np.diff(r.coordination) > 0)
+    assert r.bulk_exponent > 1 / 3 + EXPONENT_TOLERANCE
+    assert r.shear_exponent > 1 / 3 + EXPONENT_TOLERANCE

@@ -257,5 +257,5 @@ def needs_rebuild(nl: NeighbourList, s: np.ndarray, cell: np.ndarray) -> bool:
     """True when the list may miss a contact (half-skin rule with the cell deformation term)."""
     u = np.sqrt(_max_disp2(s, nl.s_ref, cell))
     m = np.linalg.solve(nl.cell_ref, cell) - np.eye(3)
-    strain = np.linalg.norm(m, 2)
+    strain = float(np.sqrt((m * m).sum()))  # Frobenius norm >= spectral norm: conservative
     return bool(2.0 * u + strain * nl.reach >= nl.skin)

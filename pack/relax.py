@@ -30,6 +30,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
+import numba
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
@@ -38,7 +39,7 @@ from emt import Grain
 from pack.forces import ForceEval, cell_basis, cell_gradient, contact_arrays, enthalpy_hessian, evaluate
 from pack.generate import as_grains
 from pack.neighbours import build_neighbours, material_tables, needs_rebuild
-from pack.network import rattlers
+from pack.network import RATTLER_MIN_CONTACTS, rattlers
 from pack.state import PackState
 
 __all__ = ["FireSpec", "CompressResult", "CompressHistory", "CompressProgress", "compress"]
@@ -154,23 +155,64 @@ HISTORY_EVERY = 50
 NEWTON_SWITCH = 1e-2
 #: ... and each failed Newton attempt divides the threshold by this factor.
 NEWTON_SWITCH_FACTOR = 10.0
+#: Largest Newton system solved by sparse LU; larger ones use Jacobi-preconditioned MINRES (fill-in of
+#: the 3D contact network's LU grows fast: N = 1000 gives ~2e6 factor non-zeros).
+DIRECT_SOLVE_MAX_DOF = 15_000
+#: Relative residual of the iterative Newton solve, and its iteration cap.
+ITERATIVE_RTOL = 1e-6
+ITERATIVE_MAXITER = 20_000
 #: Newton gives up when the residual has not halved for this many steps.
 NEWTON_PATIENCE = 6
 #: Step factor for rattler coordinates in the Newton stage (see _newton).
 RATTLER_STEP_FACTOR = 1.5
 #: Newton steps per attempt.
 NEWTON_MAX_STEPS = 40
-#: Diagonal (per-grain stiffness) preconditioning of L-BFGS: off — measured slower near jamming
-#: (N = 1000 glass at 100 kPa: 77 000 vs 28 500 iterations), as it speeds up the compaction creep.
-LBFGS_PRECONDITION = False
-#: Floor of the L-BFGS diagonal preconditioner's stiffness, relative to the median grain stiffness.
-PRECOND_FLOOR = 1e-2
 #: L-BFGS memory (pairs).
 LBFGS_MEMORY = 10
 #: Largest L-BFGS step of any reduced coordinate, as a fraction of the smallest radius.
 LBFGS_MAX_STEP = 0.1
 #: Verlet skin as a fraction of the mean diameter.
 SKIN_FRACTION = 0.2
+
+
+@numba.njit(cache=True)
+def _max_force(forces, count, min_contacts):
+    """max |f_i|^2 over grains with at least ``min_contacts`` contacts (-1 if none)."""
+    best = -1.0
+    for a in range(forces.shape[0]):
+        if count[a] >= min_contacts:
+            v = forces[a, 0] ** 2 + forces[a, 1] ** 2 + forces[a, 2] ** 2
+            if v > best:
+                best = v
+    return best
+
+
+@numba.njit(cache=True)
+def _two_loop(g, mem_s, mem_y, mem_rho, count, head, gamma):
+    """L-BFGS two-loop recursion (Nocedal & Wright Alg. 7.4) over a circular memory; returns H g."""
+    m = mem_s.shape[0]
+    q = g.copy()
+    alphas = np.zeros(m)
+    for k in range(count):
+        idx = (head - 1 - k) % m
+        a = 0.0
+        for t in range(q.shape[0]):
+            a += mem_s[idx, t] * q[t]
+        a *= mem_rho[idx]
+        alphas[idx] = a
+        for t in range(q.shape[0]):
+            q[t] -= a * mem_y[idx, t]
+    for t in range(q.shape[0]):
+        q[t] *= gamma
+    for k in range(count - 1, -1, -1):
+        idx = (head - 1 - k) % m
+        b = 0.0
+        for t in range(q.shape[0]):
+            b += mem_y[idx, t] * q[t]
+        b *= mem_rho[idx]
+        for t in range(q.shape[0]):
+            q[t] += (alphas[idx] - b) * mem_s[idx, t]
+    return q
 
 
 class _System:
@@ -182,7 +224,7 @@ class _System:
         self.grains = grains
         self.e_table, _ = material_tables(grains)
         self.cell = np.array(state.cell, float)
-        self.s = state.positions @ np.linalg.inv(self.cell)
+        self.s = state.positions @ self.inv_cell
         self.target = np.asarray(target_stress, float)
         self.p_t = float(np.trace(self.target) / 3.0)
         self.basis = cell_basis(cell_dof)
@@ -200,8 +242,18 @@ class _System:
             self.rebuild()
 
     @property
+    def cell(self) -> np.ndarray:
+        return self._cell
+
+    @cell.setter
+    def cell(self, value: np.ndarray):
+        self._cell = np.ascontiguousarray(value, dtype=float)
+        self.inv_cell = np.linalg.inv(self._cell)
+        self._volume = float(abs(np.linalg.det(self._cell)))
+
+    @property
     def volume(self) -> float:
-        return float(abs(np.linalg.det(self.cell)))
+        return self._volume
 
     def evaluate(self) -> ForceEval:
         return evaluate(self.s, self.cell, self.nl, self.radii)
@@ -222,7 +274,7 @@ class _System:
     def move(self, dx: np.ndarray | None, de: np.ndarray | None):
         """Displace grains by dx [m] (N,3) in the current frame, then strain the cell by sum de_m B_m."""
         if dx is not None:
-            self.s = self.s + dx @ np.linalg.inv(self.cell)
+            self.s = self.s + dx @ self.inv_cell
         if de is not None and de.size:
             f = np.eye(3) + np.einsum("m,mab->ab", de, self.basis)
             self.cell = self.cell @ f.T
@@ -243,13 +295,13 @@ class _System:
         return fmax / ev.mean_force, ratt
 
     def quick_residual(self, ev: ForceEval) -> float:
-        """A lower bound of :meth:`residual` (max over grains with >= 4 contacts, a superset of non-rattlers)."""
+        """An upper bound of :meth:`residual` (max over grains with >= 4 contacts, a superset of non-rattlers)."""
         if ev.n_contacts == 0 or ev.mean_force <= 0:
             return float("inf")
-        mask = ev.contacts_per_grain >= 4
-        if not mask.any():
+        worst = _max_force(ev.forces, ev.contacts_per_grain, RATTLER_MIN_CONTACTS)
+        if worst < 0:
             return float("inf")
-        return float(np.sqrt((ev.forces[mask] ** 2).sum(axis=1).max())) / ev.mean_force
+        return float(np.sqrt(worst)) / ev.mean_force
 
     def to_state(self, template: PackState) -> PackState:
         s = self.s - np.floor(self.s)
@@ -310,6 +362,7 @@ def compress(
     cell_dof: str = "full",
     fire: FireSpec = FireSpec(),
     seed: int | None = None,
+    time_limit: float | None = None,
 ) -> CompressResult:
     """Relax a pack to a target pressure (frictionless) — see the module docstring for the algorithm.
 
@@ -345,6 +398,8 @@ def compress(
         FIRE parameters.
     seed : int or None
         Unused by the deterministic frictionless solver (recorded for the frictional protocol).
+    time_limit : float or None
+        Wall-time budget [s]; when exceeded the run stops with ``converged=False`` and says so.
 
     Returns
     -------
@@ -378,10 +433,13 @@ def compress(
     t0 = time.perf_counter()
     dbar = float(2.0 * np.mean(p.radii))
     sysm = _System(p, mats, st, cell_dof, SKIN_FRACTION * dbar)
-    return _run(p, sysm, fire, force_tol, pressure_tol, int(max_iterations), method, progress, t0)
+    if time_limit is not None and not (time_limit > 0):
+        raise ValueError(f"time_limit = {time_limit!r} is outside the allowed range (0, inf) [s]")
+    return _run(p, sysm, fire, force_tol, pressure_tol, int(max_iterations), method, progress, t0, time_limit)
 
 
-def _run(p, sysm: _System, fire: FireSpec, force_tol, pressure_tol, max_iterations, method, progress, t0):
+def _run(p, sysm: _System, fire: FireSpec, force_tol, pressure_tol, max_iterations, method, progress, t0,
+         time_limit=None):
     use_newton = method in ("fire+newton", "lbfgs+newton")
     use_lbfgs = method == "lbfgs+newton"
     n = len(sysm.radii)
@@ -416,7 +474,9 @@ def _run(p, sysm: _System, fire: FireSpec, force_tol, pressure_tol, max_iteratio
     while True:
         if run_lbfgs and it < max_iterations:
             run_lbfgs = False
-            k, ev, status = _lbfgs(sysm, force_tol, pressure_tol, max_iterations - it, L, record, it, switch)
+            deadline = None if time_limit is None else t0 + time_limit
+            k, ev, status = _lbfgs(sysm, force_tol, pressure_tol, max_iterations - it, L, record, it, switch,
+                                   deadline)
             it += k
             if status == "stalled":
                 v[:] = 0.0  # FIRE takes over from here
@@ -435,6 +495,9 @@ def _run(p, sysm: _System, fire: FireSpec, force_tol, pressure_tol, max_iteratio
                 break
         if not np.all(np.isfinite(ev.forces)) or not np.isfinite(ev.energy):
             message = f"stopped: non-finite forces at iteration {it}"
+            break
+        if time_limit is not None and time.perf_counter() - t0 > time_limit:
+            message = f"stopped: time_limit = {time_limit} s reached after {it} iterations (not converged)"
             break
         if it >= max_iterations:
             message = f"stopped: max_iterations = {max_iterations} reached (not converged)"
@@ -505,14 +568,16 @@ def _run(p, sysm: _System, fire: FireSpec, force_tol, pressure_tol, max_iteratio
     )
 
 
-def _lbfgs(sysm: _System, force_tol, pressure_tol, budget, L, record, it0, switch):
+def _lbfgs(sysm: _System, force_tol, pressure_tol, budget, L, record, it0, switch, deadline=None):
     """L-BFGS on the scaled enthalpy H = U + pV (pressure targets). Returns (iterations, evaluation, status).
 
     Nocedal & Wright, Numerical Optimization (2nd ed. 2006), Algorithm 7.4 (two-loop recursion) with an
     Armijo backtracking line search (Algorithm 3.1). Variables are increments in the reduced units of
     the module docstring (positions / d, cell strain L / d), re-referenced after every step, so the
     memory pairs are built in the (slowly) moving frame. Steps are capped at ``fire.max_step``-like
-    ``LBFGS_MAX_STEP`` (fraction of the smallest radius) per coordinate.
+    ``LBFGS_MAX_STEP`` (fraction of the smallest radius) per coordinate. H0 = gamma I: a diagonal
+    per-grain-stiffness H0 was measured slower near jamming (N = 1000 glass at 100 kPa: 77 000 vs
+    28 500 iterations; it speeds up compaction creep instead of convergence).
 
     status: "converged", "handover" (residual below ``switch``: Newton should finish), "stalled" or "budget".
     """
@@ -532,32 +597,26 @@ def _lbfgs(sysm: _System, force_tol, pressure_tol, budget, L, record, it0, switc
         return g
 
     g = grad(ev)
-    ones = np.ones_like(g)
-    mem_s, mem_y, mem_rho = [], [], []
+    mem_s = np.zeros((LBFGS_MEMORY, g.size))
+    mem_y = np.zeros((LBFGS_MEMORY, g.size))
+    mem_rho = np.zeros(LBFGS_MEMORY)
+    head, count = 0, 0
     status = "budget"
     k = 0
     while k < budget:
-        # two-loop recursion
-        q = g.copy()
-        alphas = []
-        for s_, y_, rho in zip(reversed(mem_s), reversed(mem_y), reversed(mem_rho)):
-            a = rho * (s_ @ q)
-            alphas.append(a)
-            q -= a * y_
-        # diagonal preconditioner H0 = gamma D, D = 1 / (per-coordinate stiffness bound)
-        dinv = _diag_precond(sysm, ev, n, ncell, L, dbar, f0) if LBFGS_PRECONDITION else ones
-        if mem_s:
-            gamma = (mem_s[-1] @ mem_y[-1]) / (mem_y[-1] @ (dinv * mem_y[-1]))
+        if deadline is not None and time.perf_counter() > deadline:
+            break
+        # two-loop recursion (circular memory), H0 = gamma I
+        if count:
+            last = (head - 1) % LBFGS_MEMORY
+            gamma = float(mem_s[last] @ mem_y[last]) / float(mem_y[last] @ mem_y[last])
         else:
-            gamma = cap / max(float(np.abs(dinv * g).max()), 1e-300)
-        r = gamma * dinv * q
-        for (s_, y_, rho), a in zip(zip(mem_s, mem_y, mem_rho), reversed(alphas)):
-            b = rho * (y_ @ r)
-            r += (a - b) * s_
+            gamma = cap / max(float(np.abs(g).max()), 1e-300)
+        r = _two_loop(g, mem_s, mem_y, mem_rho, count, head, gamma)
         p = -r
         slope = float(g @ p)
         if not slope < 0:  # not a descent direction: restart memory with steepest descent
-            mem_s, mem_y, mem_rho = [], [], []
+            count = 0
             p = -g * (cap / max(float(np.abs(g).max()), 1e-300))
             slope = float(g @ p)
         biggest = float(np.abs(p).max())
@@ -587,9 +646,11 @@ def _lbfgs(sysm: _System, force_tol, pressure_tol, budget, L, record, it0, switc
         y_vec = g_new - g
         sy = float(s_vec @ y_vec)
         if sy > 1e-12 * float(y_vec @ y_vec) and sy > 0:
-            mem_s.append(s_vec); mem_y.append(y_vec); mem_rho.append(1.0 / sy)
-            if len(mem_s) > LBFGS_MEMORY:
-                mem_s.pop(0); mem_y.pop(0); mem_rho.pop(0)
+            mem_s[head] = s_vec
+            mem_y[head] = y_vec
+            mem_rho[head] = 1.0 / sy
+            head = (head + 1) % LBFGS_MEMORY
+            count = min(count + 1, LBFGS_MEMORY)
         ev, g = ev_new, g_new
         pres = sysm.pressure_residual(ev)
         quick = sysm.quick_residual(ev)
@@ -605,19 +666,17 @@ def _lbfgs(sysm: _System, force_tol, pressure_tol, budget, L, record, it0, switc
                 break
     return k, ev, status
 
-def _diag_precond(sysm: _System, ev: ForceEval, n: int, ncell: int, L: float, dbar: float, f0: float) -> np.ndarray:
-    """Inverse of a per-coordinate stiffness (sum of contact k_n of the grain; Gershgorin-like for the
-    cell), in reduced units, floored at ``PRECOND_FLOOR`` of the median so free grains stay finite."""
-    k = ev.stiffness_sum * dbar / f0
-    pos = k[k > 0]
-    floor = PRECOND_FLOOR * (float(np.median(pos)) if pos.size else 1.0)
-    kk = np.maximum(k, floor)
-    out = np.empty(3 * n + ncell)
-    out[: 3 * n] = np.repeat(1.0 / kk, 3)
-    if ncell:
-        kc = max(ev.cell_stiffness / (3.0 * L * L) * dbar / f0, floor)
-        out[3 * n:] = 1.0 / kc
-    return out
+def _linear_solve(a: sp.csc_matrix, g: np.ndarray) -> np.ndarray:
+    """Newton step -A^{-1} g: sparse LU (SuperLU, minimum-degree ordering on A^T + A) up to
+    ``DIRECT_SOLVE_MAX_DOF`` unknowns; above, MINRES (A symmetric, possibly indefinite) with a Jacobi
+    preconditioner to relative residual ``ITERATIVE_RTOL`` (inexact Newton: Dembo, Eisenstat &
+    Steihaug 1982, SIAM J. Numer. Anal. 19, 400)."""
+    if a.shape[0] <= DIRECT_SOLVE_MAX_DOF:
+        return -spla.splu(a, permc_spec="MMD_AT_PLUS_A").solve(g)
+    d = np.abs(a.diagonal())
+    d[d == 0] = 1.0
+    x, _info = spla.minres(a.tocsr(), -g, rtol=ITERATIVE_RTOL, M=sp.diags(1.0 / d), maxiter=ITERATIVE_MAXITER)
+    return x
 
 
 def _apply(sysm: _System, step: np.ndarray, n: int, ncell: int, dbar: float, L: float):
@@ -666,8 +725,7 @@ def _newton(sysm: _System, force_tol, pressure_tol, budget, L, record, it0):
         accepted = False
         for _attempt in range(8):
             try:
-                lu = spla.splu((h + mu * dreg).tocsc(), permc_spec="MMD_AT_PLUS_A")
-                step = -lu.solve(g)
+                step = _linear_solve((h + mu * dreg).tocsc(), g)
             except RuntimeError:  # exactly singular
                 mu = max(10.0 * mu, 1e-8)
                 continue

@@ -129,3 +129,18 @@ def test_zero_grains_is_rejected():
                            material=np.zeros(0, int), grains=(emt.GLASS,))
     with pytest.raises(ValueError, match="grains"):
         pack.compress(empty, grains=emt.GLASS)
+
+
+def test_time_limit_stops_and_says_so():
+    r = pack.compress(pack.random_pack(n=N, seed=SEED), grains=emt.GLASS, pressure=PRESSURE, time_limit=1e-6)
+    assert not r.converged and "time_limit" in r.message
+
+
+def test_iterative_newton_solve_matches_direct(monkeypatch):
+    """Above DIRECT_SOLVE_MAX_DOF the Newton step comes from MINRES; forcing it on a small pack must
+    still converge to the same criterion."""
+    import pack.relax as relax
+
+    monkeypatch.setattr(relax, "DIRECT_SOLVE_MAX_DOF", 0)
+    r = pack.compress(pack.random_pack(n=32, seed=SEED), grains=emt.GLASS, pressure=PRESSURE)
+    assert r.converged and r.residual <= FORCE_TOL

@@ -1,0 +1,69 @@
+"""Benchmark: frictionless relaxation of glass beads (d = 0.9-1.1 mm uniform) to 100 kPa, random start.
+
+Prints JSON: for each N the iterations, Newton steps, rebuilds, wall time [s], final residual and
+whether it converged, the fitted growth exponent of wall time with N, and a method comparison at the
+smallest N (which method reaches force_tol first). Never passes/fails on time. The machine it runs on
+may be shared: timings are wall-clock.
+
+    python benchmarks/pack_relax.py [--sizes 1000 4000 16000] [--compare-n 1000] [--no-compare]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+
+import numpy as np
+
+import emt
+import pack
+
+PRESSURE = 1e5  # [Pa]
+FORCE_TOL = 1e-8
+SEED = 1
+
+
+def run(n: int, method: str, max_iterations: int) -> dict:
+    p = pack.random_pack(n=n, diameters=(0.9e-3, 1.1e-3), distribution="uniform", seed=SEED)
+    r = pack.compress(p, grains=emt.GLASS, pressure=PRESSURE, force_tol=FORCE_TOL, method=method,
+                      max_iterations=max_iterations)
+    net = pack.contact_network(r.state)
+    return {
+        "n": n, "method": r.method, "converged": r.converged, "iterations": r.iterations,
+        "newton_iterations": r.newton_iterations, "rebuilds": r.rebuilds, "wall_time_s": round(r.wall_time, 3),
+        "residual": r.residual, "pressure_residual": r.pressure_residual, "solid_fraction": r.solid_fraction,
+        "coordination": net.coordination, "rattler_fraction": net.rattler_fraction, "message": r.message,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 4000, 16000])
+    ap.add_argument("--method", default="auto")
+    ap.add_argument("--compare-n", type=int, default=1000)
+    ap.add_argument("--no-compare", action="store_true")
+    ap.add_argument("--max-iterations", type=int, default=400_000)
+    args = ap.parse_args()
+    # compile the numba kernels outside the timings
+    pack.compress(pack.random_pack(n=32, seed=SEED), grains=emt.GLASS, pressure=PRESSURE, max_iterations=200)
+    t0 = time.perf_counter()
+    rows = [run(n, args.method, args.max_iterations) for n in args.sizes]
+    ns = np.array([r["n"] for r in rows], float)
+    ts = np.array([r["wall_time_s"] for r in rows], float)
+    exponent = float(np.polyfit(np.log(ns), np.log(ts), 1)[0]) if len(rows) > 1 else None
+    out = {
+        "benchmark": "pack_relax", "grains": "glass (G = 29 GPa, nu = 0.2)", "diameters_m": [0.9e-3, 1.1e-3],
+        "pressure_pa": PRESSURE, "force_tol": FORCE_TOL, "seed": SEED, "runs": rows,
+        "time_growth_exponent": exponent, "machine": f"{platform.machine()} {platform.processor()} (may be shared)",
+    }
+    if not args.no_compare:
+        out["method_comparison"] = [run(args.compare_n, m, args.max_iterations)
+                                    for m in ("lbfgs+newton", "fire+newton", "fire")]
+    out["total_wall_time_s"] = round(time.perf_counter() - t0, 1)
+    print(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -630,11 +630,15 @@ class TheoryRow:
     solid_fraction : float
         [-].
     coordination : float
-        Mechanical Z, rattlers removed iteratively (``pack.contact_network``) [-].
+        Mechanical Z, rattlers removed iteratively [-]: ``pack.contact_network`` (4-contact rule), or, when
+        that leaves no network (frictional packs with Z < 6), the 2-contact rule of frictional spheres.
+    coordination_rule : str
+        Which of the two.
     bulk_rough, shear_rough : float
         Pack linear response with Mindlin tangential springs (no slip) and rotations.
     bulk_smooth, shear_smooth : float
-        Pack linear response with normal springs only.
+        Pack linear response with normal springs only (NaN when iterative removal of grains with fewer
+        than 4 contacts leaves no network, as in frictional packs with Z < 6).
     hertz_mindlin, walton_rough, walton_smooth, digby, pair_fluctuation : emt.Moduli
         emt models (pair fluctuation: NaN below its validity limit Z ~ 5.1).
     """
@@ -643,6 +647,7 @@ class TheoryRow:
     pressure: float
     solid_fraction: float
     coordination: float
+    coordination_rule: str
     bulk_rough: float
     shear_rough: float
     bulk_smooth: float
@@ -709,15 +714,23 @@ def compare_with_theory(states, labels=None, digby_bond_ratio: float = 0.01) -> 
     labels = list(labels) if labels is not None else [f"pack {k}" for k in range(len(states))]
     for lab, s in zip(labels, states):
         rough = moduli(s, tangential=True)
-        smooth = moduli(s, tangential=False)
+        try:
+            smooth = moduli(s, tangential=False)
+            k_s, g_s = smooth.bulk, smooth.shear
+        except ValueError:   # below Z = 6 a normal-spring network has no rigid cluster at all
+            k_s, g_s = float("nan"), float("nan")
         net = contact_network(s)
         z = float(net.coordination)
+        rule = "pack.contact_network (frictionless 4-contact rattler rule)"
+        if not z > 0:   # frictional packs below Z = 6: the 2-contact rule of frictional spheres
+            z = 2.0 * rough.contacts / (s.n - rough.removed.rattler_count)
+            rule = rough.removed.rule
         phi = float(s.solid_fraction)
         p = rough.pressure
         g = s.grains[0]
         rows.append(TheoryRow(
-            label=str(lab), pressure=p, solid_fraction=phi, coordination=z,
-            bulk_rough=rough.bulk, shear_rough=rough.shear, bulk_smooth=smooth.bulk, shear_smooth=smooth.shear,
+            label=str(lab), pressure=p, solid_fraction=phi, coordination=z, coordination_rule=rule,
+            bulk_rough=rough.bulk, shear_rough=rough.shear, bulk_smooth=k_s, shear_smooth=g_s,
             hertz_mindlin=emt.hertz_mindlin_moduli(g, p, phi, z, no_slip_fraction=1.0),
             walton_rough=emt.walton_moduli(g, p, phi, z, variant="rough"),
             walton_smooth=emt.walton_moduli(g, p, phi, z, variant="smooth"),

@@ -169,7 +169,7 @@ def test_zero_hydrate_zero_pressure_rise_reproduces_pack(frame, frame_spec):
 
 @pytest.mark.slow
 def test_study_sweep_large():
-    """Opt-in study: S_h from 0 to 0.4 at N = 1000 (slow; ~35 min on the shared 2-core machine)."""
+    """Opt-in study: S_h from 0 to 0.4 at N = 1000 (slow; 318 s measured on the shared 2-core machine)."""
     res = h.dissociation_study(h.STUDY_SATURATIONS, h.HydrateSpec(n=1000, seed=SEED))
     assert res.converged and len(res.rows) == 2 * len(h.STUDY_SATURATIONS)
     for run in res.runs:

@@ -25,10 +25,10 @@ FORCE_TOL = 1e-8
 SEED = 1
 
 
-def run(n: int, method: str, max_iterations: int) -> dict:
+def run(n: int, method: str, max_iterations: int, time_limit: float | None = None) -> dict:
     p = pack.random_pack(n=n, diameters=(0.9e-3, 1.1e-3), distribution="uniform", seed=SEED)
     r = pack.compress(p, grains=emt.GLASS, pressure=PRESSURE, force_tol=FORCE_TOL, method=method,
-                      max_iterations=max_iterations)
+                      max_iterations=max_iterations, time_limit=time_limit)
     net = pack.contact_network(r.state)
     return {
         "n": n, "method": r.method, "converged": r.converged, "iterations": r.iterations,
@@ -45,11 +45,13 @@ def main() -> None:
     ap.add_argument("--compare-n", type=int, default=1000)
     ap.add_argument("--no-compare", action="store_true")
     ap.add_argument("--max-iterations", type=int, default=400_000)
+    ap.add_argument("--time-limit", type=float, default=None, help="wall-time budget per run [s]")
+    ap.add_argument("--compare-time-limit", type=float, default=None, help="budget per comparison run [s]")
     args = ap.parse_args()
     # compile the numba kernels outside the timings
     pack.compress(pack.random_pack(n=32, seed=SEED), grains=emt.GLASS, pressure=PRESSURE, max_iterations=200)
     t0 = time.perf_counter()
-    rows = [run(n, args.method, args.max_iterations) for n in args.sizes]
+    rows = [run(n, args.method, args.max_iterations, args.time_limit) for n in args.sizes]
     ns = np.array([r["n"] for r in rows], float)
     ts = np.array([r["wall_time_s"] for r in rows], float)
     exponent = float(np.polyfit(np.log(ns), np.log(ts), 1)[0]) if len(rows) > 1 else None
@@ -59,7 +61,7 @@ def main() -> None:
         "time_growth_exponent": exponent, "machine": f"{platform.machine()} {platform.processor()} (may be shared)",
     }
     if not args.no_compare:
-        out["method_comparison"] = [run(args.compare_n, m, args.max_iterations)
+        out["method_comparison"] = [run(args.compare_n, m, args.max_iterations, args.compare_time_limit)
                                     for m in ("lbfgs+newton", "fire+newton", "fire")]
     out["total_wall_time_s"] = round(time.perf_counter() - t0, 1)
     print(json.dumps(out, indent=1))

@@ -1,22 +1,33 @@
 """Relaxation of a frictionless Hertz pack to a target pressure (or full stress) in a deformable cell.
 
 ``compress`` minimises the enthalpy H = U + pV (U: Hertz contact energy, :mod:`pack.forces`) over grain
-positions and the cell strain, first with FIRE on positions plus a scaled cell strain (an ASE-style
-unit-cell filter), then — when close — with damped Newton steps on the sparse enthalpy Hessian.
+positions and the cell strain (an ASE-style unit-cell filter: the cell strains are extra coordinates),
+first with a first-order method from the loose start, then — when close — with damped Newton steps
+on the sparse enthalpy Hessian. ``method``:
+
+- ``"lbfgs+newton"`` (``"auto"`` for isotropic targets): L-BFGS on H (Nocedal & Wright 2006, Alg. 7.4,
+  memory ``LBFGS_MEMORY``, Armijo backtracking) until the residual is below ``NEWTON_SWITCH``, then Newton.
+- ``"fire+newton"`` (``"auto"`` for an anisotropic ``target_stress``, which has no enthalpy): FIRE, then Newton.
+- ``"fire"``: FIRE only.
+
+Reduced units (all first-order stages): length = mean diameter d, force f0 = p d^2, unit mass per
+degree of freedom. The cell strain e enters as a coordinate q = e L with L = sqrt(N) d / 2, so a unit
+of cell "displacement" has a stiffness comparable to one grain's (the box bulk stiffness
+V K ~ N Z k d^2 / 36 divided by L^2).
 
 FIRE (Bitzek, Koskinen, Gähler, Moseler & Gumbsch 2006, Phys. Rev. Lett. 97, 170201; with the
 semi-implicit Euler step and half back-step of Guénolé et al. 2020, Comput. Mater. Sci. 175, 109584,
-"FIRE 2.0") runs in reduced units: length = mean diameter d, force f0 = p d^2, unit mass per degree
-of freedom. The cell strain e enters as a coordinate q = e L with L = sqrt(N) d / 2, so a unit of cell
-"displacement" has a stiffness comparable to one grain's (the box bulk stiffness V K ~ N Z k d^2 / 36
-divided by L^2). The time step is capped each step by 1 / sqrt(lambda), lambda a Gershgorin bound of
-the largest Hessian eigenvalue (2 max_i sum_c k_c), so stiff contacts never destabilise it.
+"FIRE 2.0"). The time step is capped each step by 1 / sqrt(lambda), lambda a Gershgorin bound of the
+largest Hessian eigenvalue (2 max_i sum_c k_c), so stiff contacts never destabilise it; the step of
+any coordinate is capped at ``FireSpec.max_step`` of the smallest radius (velocity scaled with it).
 
 Newton stage: unknowns are the positions of every grain that has a contact (rattlers too, so the
 pinned grain does not absorb their unbalanced force) except one pinned non-rattler grain (translation
-invariance), plus the cell strains. Each step solves (H + mu D) dx = -g with scipy.sparse.linalg.splu
-(Levenberg damping mu, D = diag|H|) and is accepted when |g|^2 decreases; otherwise mu grows. Failure
-returns to FIRE with a tighter hand-over threshold.
+invariance), plus the cell strains. Each step solves (H + mu D) dx = -g (sparse LU up to
+``DIRECT_SOLVE_MAX_DOF`` unknowns, else Jacobi-preconditioned MINRES; Levenberg damping mu,
+D = diag|H|) and is accepted when |g|^2 decreases; otherwise mu grows. Rattler coordinates take the
+modified-Newton factor 3/2 (their contacts close like delta^(3/2)). A Newton attempt that stalls
+returns to the first-order method with a 10x tighter hand-over threshold.
 
 Convergence (both required): residual = max |net force| over non-rattler grains / mean contact force
 <= force_tol, and pressure_residual = max(|p - p_t|, max_m |(sigma - sigma_t):B_m|) / p_t <=
@@ -114,7 +125,7 @@ class CompressResult:
     residual : float
         Max net force on a non-rattler / mean contact force [-].
     pressure_residual : float
-        Relative stress mismatch [-] (module docstring).
+        Relative stress mismatch [-] (module docstring); 0 for ``cell_dof="fixed"`` (no stress target).
     iterations : int
         FIRE steps + Newton steps.
     newton_iterations : int
@@ -266,6 +277,8 @@ class _System:
         return ev.virial / self.volume
 
     def pressure_residual(self, ev: ForceEval) -> float:
+        if self.basis.shape[0] == 0:
+            return 0.0  # fixed cell: no stress target to meet (force criterion only)
         sig = self.stress(ev)
         dev = np.abs(np.einsum("ab,mab->m", sig - self.target, self.basis))
         worst = max(abs(np.trace(sig) / 3.0 - self.p_t), float(dev.max()) if dev.size else 0.0)
@@ -386,14 +399,15 @@ def compress(
         Largest number of FIRE + Newton steps.
     tangential : bool
         Mindlin tangential springs (frictional protocol only; the frictionless energy has none).
-    method : {"auto", "fire", "fire+newton"}
-        ``auto`` = ``fire+newton``.
+    method : {"auto", "lbfgs+newton", "fire+newton", "fire"}
+        ``auto`` = ``lbfgs+newton`` for an isotropic target, ``fire+newton`` otherwise (module docstring).
     progress : callable or None
-        Called with a :class:`CompressProgress` every ``HISTORY_EVERY`` FIRE steps and each Newton step.
+        Called with a :class:`CompressProgress` every ``HISTORY_EVERY`` first-order steps and each Newton step.
     target_stress : array_like (3, 3) or None
         Full target stress sigma_t, compression positive [Pa]; overrides ``pressure``.
     cell_dof : {"full", "axes", "isotropic", "fixed"}
-        Which cell strains relax (6, 3, 1 or 0 dof).
+        Which cell strains relax (6, 3, 1 or 0 dof). ``fixed`` minimises the energy at fixed cell
+        (force criterion only; ``pressure`` then only sets the force scale of the reduced units).
     fire : FireSpec
         FIRE parameters.
     seed : int or None

@@ -144,3 +144,14 @@ def test_iterative_newton_solve_matches_direct(monkeypatch):
     monkeypatch.setattr(relax, "DIRECT_SOLVE_MAX_DOF", 0)
     r = pack.compress(pack.random_pack(n=32, seed=SEED), grains=emt.GLASS, pressure=PRESSURE)
     assert r.converged and r.residual <= FORCE_TOL
+
+
+def test_fixed_cell_relaxes_forces_only(relaxed):
+    """Energy minimisation at fixed cell from a relaxed state strained by 1e-5: converges on forces."""
+    st = relaxed.state
+    f = np.eye(3) + 1e-5 * np.array([[0, 1, 0], [1, 0, 0], [0, 0, 0]])
+    strained = pack.PackState(cell=st.cell @ f.T, positions=st.positions @ f.T, radii=st.radii, material=st.material,
+                              grains=st.grains)
+    r = pack.compress(strained, grains=emt.GLASS, pressure=PRESSURE, cell_dof="fixed")
+    assert r.converged and r.residual <= FORCE_TOL
+    np.testing.assert_array_equal(r.state.cell, strained.cell)

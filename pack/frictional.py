@@ -72,6 +72,8 @@ __all__ = [
 ]
 
 SPRINGS_KEY = "tangential_springs"
+#: Default inertial number bounding the cell strain rate during preparation (compress_frictional).
+INERTIAL_NUMBER = 3e-3
 #: FIRE steps between progress calls / history rows (also the longest numba chunk without a check-in).
 PROGRESS_EVERY = 2000
 
@@ -478,6 +480,7 @@ def _fire_chunk(max_steps, s, s_build, cell0, eps_arr, radii, mass, inertia, cel
     f_inc = fire[4]
     f_dec = fire[5]
     f_alpha = fire[6]
+    edot_max = fire[7]
     npos = fire_int[0]
     n_min = fire_int[1]
     pressure, fsum, nc, nslide, kmax = _contact_forces(s, s_prev, cell, cell_prev, radii, pi, pj, estar,
@@ -596,6 +599,18 @@ def _fire_chunk(max_steps, s, s_build, cell0, eps_arr, radii, mass, inertia, cel
                             omega[a, k] = (1.0 - alpha) * omega[a, k] + alpha * ratio * torque[a, k] / inertia[a]
                 if barostat:
                     edot = (1.0 - alpha) * edot + alpha * ratio * fcell / cell_mass
+        # quasi-static: a grain without contacts carries no momentum (else a rattler flies ballistically
+        # once alpha has decayed and keeps kicking its cage); it moves only with the cell
+        for a in range(n):
+            if ncontact[a] == 0:
+                for k in range(3):
+                    vel[a, k] = 0.0
+                    omega[a, k] = 0.0
+        # quasi-static limit on the cell strain rate (inertial number)
+        if edot > edot_max:
+            edot = edot_max
+        elif edot < -edot_max:
+            edot = -edot_max
         # position update
         for a in range(n):
             for k in range(3):
@@ -709,6 +724,7 @@ def compress_frictional(
     dt_factor: float = 0.5,
     cell_mass_factor: float = 10.0,
     barostat: bool = True,
+    inertial_number: float | None = INERTIAL_NUMBER,
     tangential: bool = True,
     method: str = "fire",
     progress=None,
@@ -759,6 +775,11 @@ def compress_frictional(
     barostat : bool
         False keeps the cell fixed (relaxation at constant volume; ``pressure`` then only scales the
         time step and is not a convergence criterion).
+    inertial_number : float or None
+        Quasi-static limit I on the cell's volumetric strain rate,
+        :math:`|\\dot\\varepsilon| \\le I \\sqrt{p/\\rho}/d` (GDR MiDi 2004, Eur. Phys. J. E 14, 341,
+        eq. 2; d the mean diameter, rho the grain density) [-], > 0; None: unlimited (the barostat
+        then quenches faster at higher pressure and the pack jams looser).
     tangential : bool
         Accepted for :func:`pack.compress` compatibility: this protocol always carries Mindlin springs
         (``friction=0`` switches their force off).
@@ -825,8 +846,14 @@ def compress_frictional(
     k_ref, m_min = _reference_stiffness(state, pressure)
     tau = np.sqrt(m_min / k_ref)
     dt_max = dt_factor * tau
+    if inertial_number is None:
+        edot_max = np.inf
+    else:
+        _check_positive("inertial_number", inertial_number)
+        density = float(np.sum(state.masses) / np.sum(4.0 / 3.0 * np.pi * radii**3))
+        edot_max = float(inertial_number) * np.sqrt(pressure / density) / (2.0 * rmean)
     fire_arr = np.array([0.1 * dt_max, fire_spec.alpha_start, dt_max, fire_spec.alpha_start, fire_spec.f_inc,
-                         fire_spec.f_dec, fire_spec.f_alpha])
+                         fire_spec.f_dec, fire_spec.f_alpha, edot_max])
     fire_int = np.array([0, fire_spec.n_min], dtype=np.int64)
 
     theta = np.zeros((n, 3)) if state.rotations is None else np.array(state.rotations, dtype=float)

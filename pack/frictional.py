@@ -42,6 +42,13 @@ accumulated rotations are returned in ``state.rotations``.
 Convergence: the largest net force |F_i| AND the largest |T_i| / r_i on grains that have contacts are below
 ``force_tol`` times the mean normal contact force, and |p - p_target| / p_target < ``pressure_tol``.
 Grains without contacts (rattlers) carry no force and are excluded.
+
+Quasi-static rules of the dynamics: grains without contacts carry no momentum (they move only with the
+cell), and the cell's volumetric strain rate is bounded by an inertial number I (GDR MiDi 2004,
+Eur. Phys. J. E 14, 341, eq. 2), |d eps/dt| <= I sqrt(p / rho) / d, so that preparation at high pressure is
+not a faster quench than at low pressure. Friction mu = 0 makes every tangential force and torque exactly
+zero, so the protocol then is the frictionless relaxation of the same dynamics (3-dof and 6-dof runs give
+identical numbers; a pack relaxed by the frictionless core is returned in place).
 """
 
 from __future__ import annotations

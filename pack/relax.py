@@ -163,7 +163,7 @@ class CompressResult:
 #: FIRE steps between history rows / full (rattler-aware) convergence checks.
 HISTORY_EVERY = 50
 #: FIRE hands over to Newton below this residual (and 10x this pressure residual) ...
-NEWTON_SWITCH = 1e-2
+NEWTON_SWITCH = 1e-3
 #: ... and each failed Newton attempt divides the threshold by this factor.
 NEWTON_SWITCH_FACTOR = 10.0
 #: Largest Newton system solved by sparse LU; larger ones use Jacobi-preconditioned MINRES (fill-in of

@@ -60,6 +60,10 @@ Hertzian contact radius b/R ~ 0.01-0.03 of glass at 1e4-1e6 Pa, so the curve sit
 (a = 0, Walton smooth) and fully bonded limits."""
 
 
+MIN_FIT_POINTS = 4
+"""Fewest converged fit cases a law is fitted to: ElasticLaw has three coefficients per modulus, so three
+points are interpolated exactly (zero residual, no check) and extrapolate wildly; four leave one degree of
+freedom for the fit residual to mean something."""
 REFERENCE_REFINEMENT = 4
 """Mesh refinement (with quadratic elements) of the reference column whose modal frequencies the scene's
 column is compared with."""
@@ -509,8 +513,9 @@ def fit_law(cases: list[PackCaseResult], protocol: str, z_evolution: bool):
 
     Law = _need(emt, "ElasticLaw")
     use = [c for c in cases if c.protocol == protocol and c.ok and not c.held_out and np.isfinite(c.bulk)]
-    if len(use) < 2:
-        raise ValueError(f"protocol {protocol!r}: {len(use)} converged fit cases with moduli; need >= 2 to fit a law")
+    if len(use) < MIN_FIT_POINTS:
+        raise ValueError(f"protocol {protocol!r}: {len(use)} converged fit cases with moduli; need >= {MIN_FIT_POINTS} "
+                         "to fit a law with a residual")
     p = np.array([c.achieved_pressure for c in use])
     phi = np.array([c.solid_fraction for c in use])
     z = np.array([c.coordination for c in use])

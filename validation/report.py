@@ -523,6 +523,13 @@ def section_columns(ctx: _Ctx) -> str:
                             [[col.protocol, col.converged, col.newton_iterations, ", ".join(f"{x:.3f}" for x in col.frequencies),
                               ", ".join(f"{x:.4f}" for x in col.arrival_times), ", ".join(f"{x:.4f}" for x in col.predicted_times),
                               sum(col.times.values()), col.message]]))
+    st = res.stage("columns")
+    for lr in res.laws:  # a law whose column failed is a reported check, not a silent gap
+        if not any(c.protocol == lr.protocol for c in res.columns):
+            why = st.message[:200] if st else "not run"
+            ctx.checks.append(_check("5 columns", f"{lr.protocol}: arrivals vs travel-time integral", None, ARRIVAL_TOL, detail=why))
+            ctx.checks.append(_check("5 columns", f"{lr.protocol}: modal frequencies vs exact", None, MODAL_TOL, detail=why))
+            parts.append(_note(f"{lr.protocol} column failed: {why}"))
     ax[0].invert_yaxis(); ax[1].invert_yaxis()
     ax[0].set_xlabel("speed [m/s]"); ax[0].set_ylabel("depth [m]")
     ax[1].set_xlabel("time [s]"); ax[1].set_ylabel("receiver depth [m]")

@@ -192,3 +192,12 @@ def test_gravity_off_is_not_silently_ignored(tiny_results, tiny_scene):
     s = _scene_with(tiny_scene, ["tangential", "z_evolution"])
     with pytest.raises(pipeline.Unavailable, match="gravity"):
         _column(results, s)
+
+
+def test_hydrate_at_zero_fraction_reproduces_the_single_material_pack(tiny_scene):
+    d = tiny_scene.to_dict()
+    d["effects"]["enabled"] = d["effects"]["enabled"] + ["hydrate"]
+    d["effects"]["hydrate_fraction"] = 0.0
+    with_hydrate = run_pack_case(pack_cases(parse_scene(d))[-1])
+    without = run_pack_case(pack_cases(tiny_scene)[-1])
+    assert with_hydrate == without

@@ -46,3 +46,20 @@ def test_check_verdict_is_computed():
     assert _check("s", "x", 2.0, 1.0).verdict == "FAIL"
     assert _check("s", "x", None, 1.0).verdict == "N/A"
     assert isinstance(_check("s", "x", float("nan"), 1.0), Check)
+
+
+def test_a_failing_study_is_recorded_not_raised(monkeypatch):
+    from validation import studies
+
+    def boom(ctx):
+        raise RuntimeError("kernel exploded")
+
+    for name in ("fcc_wave_study", "fixed_network_study", "accuracy_study", "hard_cases", "column_render"):
+        monkeypatch.setattr(studies, name, boom)
+
+    class Ctx:
+        extra = {}
+
+    studies.run_studies(Ctx)
+    for key in ("fcc", "fixed_network", "accuracy", "hard", "column_render"):
+        assert Ctx.extra[key] is None and "kernel exploded" in Ctx.extra[f"{key}_error"]

@@ -3,7 +3,8 @@
 Prints JSON: for each N the iterations, Newton steps, rebuilds, wall time [s], final residual and
 whether it converged, the fitted growth exponent of wall time with N, and a method comparison at the
 smallest N (which method reaches force_tol first). Never passes/fails on time. The machine it runs on
-may be shared: timings are wall-clock.
+may be shared: ``wall_time_s`` is wall-clock, ``cpu_time_s`` the process CPU time (less sensitive to
+other load). One JSON line per finished run goes to stderr as progress.
 
     python benchmarks/pack_relax.py [--sizes 1000 4000 16000] [--compare-n 1000] [--no-compare]
 """
@@ -13,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import sys
 import time
 
 import numpy as np
@@ -27,15 +29,20 @@ SEED = 1
 
 def run(n: int, method: str, max_iterations: int, time_limit: float | None = None) -> dict:
     p = pack.random_pack(n=n, diameters=(0.9e-3, 1.1e-3), distribution="uniform", seed=SEED)
+    cpu0 = time.process_time()
     r = pack.compress(p, grains=emt.GLASS, pressure=PRESSURE, force_tol=FORCE_TOL, method=method,
                       max_iterations=max_iterations, time_limit=time_limit)
+    cpu = time.process_time() - cpu0
     net = pack.contact_network(r.state)
-    return {
+    row = {
         "n": n, "method": r.method, "converged": r.converged, "iterations": r.iterations,
         "newton_iterations": r.newton_iterations, "rebuilds": r.rebuilds, "wall_time_s": round(r.wall_time, 3),
         "residual": r.residual, "pressure_residual": r.pressure_residual, "solid_fraction": r.solid_fraction,
         "coordination": net.coordination, "rattler_fraction": net.rattler_fraction, "message": r.message,
+        "cpu_time_s": round(cpu, 3),
     }
+    print(json.dumps(row), file=sys.stderr, flush=True)  # progress: one line per finished run
+    return row
 
 
 def main() -> None:
@@ -54,11 +61,13 @@ def main() -> None:
     rows = [run(n, args.method, args.max_iterations, args.time_limit) for n in args.sizes]
     ns = np.array([r["n"] for r in rows], float)
     ts = np.array([r["wall_time_s"] for r in rows], float)
+    cs = np.array([r["cpu_time_s"] for r in rows], float)
     exponent = float(np.polyfit(np.log(ns), np.log(ts), 1)[0]) if len(rows) > 1 else None
+    cpu_exponent = float(np.polyfit(np.log(ns), np.log(cs), 1)[0]) if len(rows) > 1 else None
     out = {
         "benchmark": "pack_relax", "grains": "glass (G = 29 GPa, nu = 0.2)", "diameters_m": [0.9e-3, 1.1e-3],
         "pressure_pa": PRESSURE, "force_tol": FORCE_TOL, "seed": SEED, "runs": rows,
-        "time_growth_exponent": exponent, "machine": f"{platform.machine()} {platform.processor()} (may be shared)",
+        "time_growth_exponent": exponent, "cpu_time_growth_exponent": cpu_exponent, "machine": f"{platform.machine()} {platform.processor()} (may be shared)",
     }
     if not args.no_compare:
         out["method_comparison"] = [run(args.compare_n, m, args.max_iterations, args.compare_time_limit)

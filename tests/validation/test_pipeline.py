@@ -201,3 +201,22 @@ def test_hydrate_at_zero_fraction_reproduces_the_single_material_pack(tiny_scene
     with_hydrate = run_pack_case(pack_cases(parse_scene(d))[-1])
     without = run_pack_case(pack_cases(tiny_scene)[-1])
     assert with_hydrate == without
+
+
+ENSEMBLE_TOL = 0.05
+"""Relative difference allowed between a frictional pack at mu = 0 and a frictionless pack from the same
+start: the two protocols use different minimisers (FIRE with a barostat vs L-BFGS/Newton), so they stop
+in different jammed states of the same ensemble; seed-to-seed scatter of K, G at N = 100 is ~1-3 %."""
+
+
+def test_friction_at_zero_strength_reproduces_the_frictionless_pack(tiny_scene):
+    d = tiny_scene.to_dict()
+    d["pack"]["protocols"] = ["frictionless", "frictional"]
+    d["effects"]["enabled"] = d["effects"]["enabled"] + ["friction"]
+    d["effects"]["friction"] = 0.0
+    cases = pack_cases(parse_scene(d))
+    smooth = run_pack_case([c for c in cases if c.protocol == "frictionless"][-1])
+    mu0 = run_pack_case([c for c in cases if c.protocol == "frictional"][-1])
+    assert smooth.ok and mu0.ok
+    for attr in ("solid_fraction", "coordination", "bulk", "shear"):
+        assert abs(getattr(mu0, attr) / getattr(smooth, attr) - 1) < ENSEMBLE_TOL, attr

@@ -568,6 +568,7 @@ def _run(p, sysm: _System, fire: FireSpec, force_tol, pressure_tol, max_iteratio
         sysm.maybe_rebuild()
         ev = sysm.evaluate()
         it += 1
+    res, _ = sysm.residual(ev)  # final residual of the returned state, whatever stopped the loop
     if not hist_it or hist_it[-1] != it:
         record(it, "final", res, ev)
     state = sysm.to_state(p)

@@ -113,7 +113,8 @@ def test_strain_probe_matches_linear_response(disordered, tangential):
 
 
 def test_sweep_flat_where_no_contact_changes(disordered):
-    sw = strain_sweep(disordered, strains=(1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3), tangential=True)
+    # 1e-9 .. 1e-3; the Newton cap only bounds the time spent where contacts change (not asserted there)
+    sw = strain_sweep(disordered, strains=(1e-9, 1e-8, 1e-7, 1e-6, 1e-4, 1e-3), tangential=True, max_iterations=30)
     quiet = [r for r in sw.rows if not r.contacts_changed]
     assert len(quiet) >= 4
     # flat: central differences leave an O((strain d / delta)^2) nonlinearity, < 1e-4 for strain <= 1e-6

@@ -125,7 +125,6 @@ def test_frictionless_protocol_runs_through_pack_compress():
     assert not r.all_converged
 
 
-@pytest.mark.slow
 def test_frictionless_cycle_is_hysteretic():
     """Rearrangements make even the frictionless pack path-dependent (seeds/000: "Granular media exhibit
     non-linear, path-dependent behavior, even for a frictionless contact model")."""

@@ -124,13 +124,16 @@ def pack_contacts(state: PackState):
     return i, j, branch, overlap, force
 
 
-def contact_network(state: PackState) -> ContactNetwork:
+def contact_network(state: PackState, min_contacts: int = RATTLER_MIN_CONTACTS) -> ContactNetwork:
     """Contact network statistics of a pack state (Hertz forces from ``emt.contact``).
 
     Parameters
     ----------
     state : PackState
         Grains in their periodic cell [m].
+    min_contacts : int
+        Rattler threshold of the iterative removal [-]; 4 = d + 1 (frictionless, the default). For
+        frictional packs a grain can be stable with fewer; ``coordination_eq33`` is rule-free.
 
     Returns
     -------
@@ -147,7 +150,9 @@ def contact_network(state: PackState) -> ContactNetwork:
     i, j, branch, overlap, force = pack_contacts(state)
     m = len(i)
     count = np.bincount(i, minlength=n) + np.bincount(j, minlength=n)
-    ratt, alive = rattlers(n, i, j)
+    if int(min_contacts) < 1:
+        raise ValueError(f"min_contacts = {min_contacts!r} is outside the allowed range [1, inf)")
+    ratt, alive = rattlers(n, i, j, min_contacts)
     n_active = int((~ratt).sum())
     if n_active:
         cnt_active = np.bincount(i[alive], minlength=n) + np.bincount(j[alive], minlength=n)

@@ -66,3 +66,17 @@ def test_eq33_counts_one_contact_grains_as_in_s4():
                         radii=np.array([0.5e-3, 0.5e-3]), material=np.array([0, 0]), grains=(emt.GLASS,))
     net = contact_network(st)
     assert net.n_contacts == 1 and net.coordination_eq33 == 0.0 and net.rattler_fraction == 1.0
+
+
+def test_min_contacts_sets_the_rattler_rule():
+    # a ring of 6: 2 contacts each -> rattlers under the d + 1 = 4 rule, active under a 2-contact rule
+    i = np.arange(6)
+    j = (i + 1) % 6
+    ratt4, _ = rattlers(6, np.minimum(i, j), np.maximum(i, j), 4)
+    ratt2, _ = rattlers(6, np.minimum(i, j), np.maximum(i, j), 2)
+    assert ratt4.all() and not ratt2.any()
+
+
+def test_bad_min_contacts_is_rejected():
+    with pytest.raises(ValueError, match="min_contacts"):
+        contact_network(_squeezed_fcc(), min_contacts=0)

@@ -110,7 +110,9 @@ def modes(s: GeostaticResult, k: int = 5) -> ModesResult:
     Mr = (T.T @ M @ T).tocsc()
     lu = factorize(Kr)
     OPinv = spla.LinearOperator(Kr.shape, matvec=lu.solve, dtype=float)
-    lam, vec = spla.eigsh(Kr, k=int(k), M=Mr, sigma=0.0, which="LM", OPinv=OPinv)
+    # A fixed Lanczos start vector makes the modes bit-reproducible (ARPACK otherwise draws a random one).
+    start = np.ones(Kr.shape[0]) / np.sqrt(Kr.shape[0])
+    lam, vec = spla.eigsh(Kr, k=int(k), M=Mr, sigma=0.0, which="LM", OPinv=OPinv, v0=start)
     order = np.argsort(lam)
     lam, vec = lam[order], vec[:, order]
     shapes = (T @ vec).T

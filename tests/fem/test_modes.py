@@ -74,3 +74,14 @@ def test_modes_of_an_unconverged_state_are_refused():
     col = fem.Column(height=20.0, law=fem.PowerLaw(50e6, 0.25, 1e5, 1 / 3), density=2000.0, elements=10)
     with pytest.raises(ValueError, match="did not converge"):
         fem.modes(fem.geostatic(col, load_steps=1, max_iterations=1), k=1)
+
+
+def test_modes_are_bit_reproducible():
+    """Same column twice -> identical frequencies (fixed Lanczos start vector; exact equality intended)."""
+    import fem as _fem
+
+    law = _fem.ConstantLaw(bulk=1e8, shear=5e7)
+    col = _fem.Column(height=10.0, law=law, density=2000.0, dim=1, elements=40, order=1)
+    a = _fem.modes(_fem.geostatic(col), k=4).frequencies
+    b = _fem.modes(_fem.geostatic(col), k=4).frequencies
+    assert np.array_equal(a, b)

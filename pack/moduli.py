@@ -31,7 +31,13 @@ Two methods, one contact model (pack.stiffness):
 Rattlers (grains with fewer than 4 contacts without tangential springs, fewer than 2 with them;
 iterative removal) are removed together with their contacts, the translation of one load-bearing grain
 is pinned (rigid translations), and exactly floppy spins are pinned; all of it is reported in
-``ModuliResult.removed``.
+``ModuliResult.removed``. Frictional packs (Z ~ 4.5-5) keep further zero-energy modes after that:
+chains of grains with 2-3 contacts that roll on each other without slip (pure rotations, exact null
+vectors of H spread over several grains). The linear response solves that consistent singular system
+by shifted factorisation plus iterative refinement to the pseudo-inverse solution
+(pack.stiffness.solve_nonaffine); the number of such modes is reported in
+``ModuliResult.removed.zero_modes`` and the result is flagged not converged if the affine forces load
+one of them (the modulus is then undefined).
 
 Tension-positive stress and strain are used inside this module (C positive definite); the pack's
 pressure p = -tr(sigma)/3 is compression positive as everywhere else.
@@ -118,7 +124,12 @@ class RemovedDofs:
     removed_contacts : int
         Contacts touching a rattler, removed.
     regularization : float
-        Diagonal shift added if the reduced matrix was still singular (0 if none) [N/m].
+        Diagonal shift s of the factorised matrix H + s I [N/m]; on the direct path it is removed again
+        by iterative refinement (the solution is H^+ F, see pack.stiffness.solve_nonaffine); 0 if none.
+    zero_modes : int
+        (Near-)zero-energy modes left after rattler removal and spin pinning (pivots of H + s I below
+        pack.stiffness.ZERO_PIVOT_FACTOR * s): multi-grain rolling modes of frictional packs. The
+        affine forces do not load them when the solve converged; 0 when not measured (CG, probe).
     """
 
     rattlers: np.ndarray
@@ -127,6 +138,7 @@ class RemovedDofs:
     spin_pins: int
     removed_contacts: int
     regularization: float
+    zero_modes: int = 0
 
     @property
     def rattler_count(self) -> int:
@@ -359,7 +371,7 @@ def moduli(state: PackState, method: str = "linear-response", tangential: bool =
             affine = affine_e + corr
         removed = RemovedDofs(rattlers=np.nonzero(rattler)[0], rule=rule, pinned_grain=int(active[0]),
                               spin_pins=sol.spin_pins, removed_contacts=int(np.sum(~keep)),
-                              regularization=sol.regularization)
+                              regularization=sol.regularization, zero_modes=sol.zero_modes)
         return ModuliResult(stiffness=c, affine=affine, isotropic=isotropic_projection(c),
                             affine_isotropic=isotropic_projection(affine), method=method, tangential=tangential,
                             geometric_stiffness=geometric_stiffness, removed=removed, pressure=pressure,

@@ -499,7 +499,13 @@ class NonaffineSolution:
     spin_pins : int
         Number of floppy spin directions pinned (grains whose contacts are all collinear).
     regularization : float
-        Diagonal shift added because the reduced matrix was still singular [same units as H]; 0 if none.
+        Diagonal shift s of the factorised matrix H + s I (direct path, removed again by iterative
+        refinement; see :func:`solve_nonaffine`), or the shift CG's preconditioner needed [same units as
+        H]; 0 if none.
+    zero_modes : int
+        Direct path: pivots of H + s I below ZERO_PIVOT_FACTOR * s, i.e. (near-)zero-energy modes left
+        after rattler removal and spin pinning (rolling chains of frictional packs); 0 for CG (not
+        measured).
     """
 
     displacements: np.ndarray
@@ -510,6 +516,7 @@ class NonaffineSolution:
     solver: str
     spin_pins: int
     regularization: float
+    zero_modes: int = 0
 
 
 def reduced_matrix(system: StiffnessSystem, kept_dofs: np.ndarray):
@@ -518,6 +525,22 @@ def reduced_matrix(system: StiffnessSystem, kept_dofs: np.ndarray):
     if system.dofs_per_grain == 6:
         return _pin_floppy_spins(h, kept_dofs)
     return h, 0
+
+
+#: Diagonal shift of the factorised nonaffine system, relative to the mean diagonal of H [-]. Frictional
+#: packs keep zero-energy modes after the 2-contact rattler rule (chains of 2-3-contact grains rolling on
+#: each other without slip: a_i w_i + a_j w_j parallel to n at every contact), which the per-grain spin
+#: test of :func:`_pin_floppy_spins` cannot see; LU without pivoting then breaks down on zero pivots.
+#: The shifted matrix H + s I is positive definite for every PSD H; iterative refinement against the
+#: unshifted H removes the bias on every mode whose stiffness is >> s (rate s / (lambda + s) per step).
+NULLSPACE_SHIFT = 1e-12
+
+#: Iteration cap of the refinement (each step is one pair of triangular solves with six right-hand sides).
+REFINEMENT_MAX_ITERATIONS = 400
+
+#: A pivot of the shifted factorisation below this multiple of the shift marks a (near-)zero-energy mode
+#: (its stiffness is at most ~ this multiple of s) [-]; reported as ``zero_modes``.
+ZERO_PIVOT_FACTOR = 100.0
 
 
 def solve_nonaffine(system: StiffnessSystem, kept_dofs: np.ndarray, tolerance: float = 1e-8,
@@ -531,28 +554,72 @@ def solve_nonaffine(system: StiffnessSystem, kept_dofs: np.ndarray, tolerance: f
     kept_dofs : ndarray of int
         Dofs that remain after removing rattlers and pinning one grain's translation.
     tolerance : float
-        Relative residual below which the solve counts as converged [-].
+        Relative residual ||H x - F|| / ||F|| below which the solve counts as converged [-].
     solver : {"auto", "direct", "cg"}
         See :class:`LinearSolver`.
 
     Notes
     -----
-    Exactly floppy spins (a grain whose contact normals are all collinear has a free spin about that
-    axis) are pinned by adding lambda v v^T to H: v is an exact null vector with F . v = 0, so the
-    solution on the range of H is unchanged. If SuperLU still reports a singular matrix, a diagonal
-    shift of 1e-12 times the mean diagonal is added and reported in ``regularization``.
+    H is positive semi-definite. Exactly floppy single-grain spins (a grain whose contact normals are
+    all collinear has a free spin about that axis) are pinned by adding lambda v v^T to H: v is an exact
+    null vector with F . v = 0, so the solution on the range of H is unchanged.
+
+    Zero modes spread over several grains (frictional packs: chains of grains with 2-3 contacts rolling
+    on each other without slip, Z ~ 4.5) are not found by that test. The direct path therefore solves
+    the consistent singular system by iterated Tikhonov refinement (Hanke & Groetsch 1998, J. Optim.
+    Theory Appl. 98, 37, eq. 1.3):
+
+    .. math::
+
+        x_0 = 0,\\qquad x_{k+1} = x_k + (H + sI)^{-1}(F - H x_k),\\qquad s = \\mathrm{NULLSPACE\\_SHIFT}\\,
+        \\overline{\\mathrm{diag}\\,H}
+
+    which converges to the pseudo-inverse solution H^+ F whenever F lies in the range of H. An exact
+    zero mode v has B v = 0 at every contact, hence F . v = (B v)^T K (E l) = 0: the affine forces never
+    load it and the moduli are defined. If F did load a zero mode, the residual would stall at
+    ||P_null F|| / ||F|| > tolerance and the result is flagged ``converged = False`` (the modulus is then
+    genuinely undefined: nothing is clipped or hidden). The shift is reported in ``regularization`` and
+    the number of (near-)zero pivots in ``zero_modes``.
     """
     h, pins = reduced_matrix(system, kept_dofs)
     f = system.affine_forces[kept_dofs]
     dpg = system.dofs_per_grain
-    ls = LinearSolver(h, kept_dofs // dpg, kept_dofs % dpg, dpg, method=solver)
-    x, residual, its = ls.solve(f)
+    d = h.shape[0]
+    method = ("direct" if d <= DIRECT_SOLVER_MAX_DOFS else "cg") if solver == "auto" else solver
+    zero_modes = 0
+    if method == "direct":
+        hc = h.tocsc()
+        shift = NULLSPACE_SHIFT * float(np.mean(np.abs(hc.diagonal())))
+        opts = dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+        lu = spla.splu((hc + shift * sp.identity(d, format="csc")).tocsc(), **opts)
+        zero_modes = int(np.sum(np.abs(lu.U.diagonal()) < ZERO_PIVOT_FACTOR * shift))
+        fn = np.linalg.norm(f, axis=0)
+        fn_safe = np.where(fn > 0, fn, 1.0)
+        x = np.zeros_like(f)
+        r = f.copy()
+        residual = float(np.max(np.linalg.norm(r, axis=0) / fn_safe))
+        its = 0
+        while its < REFINEMENT_MAX_ITERATIONS and residual >= 1e-3 * tolerance:
+            x = x + lu.solve(r)
+            r = f - hc @ x
+            new = float(np.max(np.linalg.norm(r, axis=0) / fn_safe))
+            its += 1
+            stalled = new > 0.999 * residual
+            residual = new
+            if stalled and residual < tolerance:
+                break
+        regularization = shift
+    else:
+        ls = LinearSolver(h, kept_dofs // dpg, kept_dofs % dpg, dpg, method=method)
+        x, residual, its = ls.solve(f)
+        regularization = ls.regularization
     full = np.zeros_like(system.affine_forces)
     full[kept_dofs] = x
     corr = f.T @ x
     return NonaffineSolution(displacements=full, correction=0.5 * (corr + corr.T), residual=residual,
                              converged=bool(residual < tolerance and np.all(np.isfinite(x))), iterations=its,
-                             solver=ls.method, spin_pins=pins, regularization=ls.regularization)
+                             solver=method, spin_pins=pins, regularization=regularization,
+                             zero_modes=zero_modes)
 
 
 def _pin_floppy_spins(h: sp.csc_matrix, kept_dofs: np.ndarray) -> tuple[sp.csc_matrix, int]:

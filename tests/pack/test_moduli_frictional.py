@@ -1,0 +1,66 @@
+"""Linear-response moduli of a frictional pack whose stiffness matrix keeps multi-grain zero modes.
+
+A 200-grain glass pack compressed with Mindlin springs and Coulomb friction (mu = 0.3, 1e5 Pa, seed 1,
+the quick validation scene's failing case) has Z ~ 4.5: after the 2-contact rattler rule, chains of
+grains with 2-3 contacts can roll on each other without slip. Those are exact null vectors of H that
+the per-grain spin test (pack.stiffness._pin_floppy_spins) does not see; the unshifted LU broke down
+on them (residual 0.34). pack.stiffness.solve_nonaffine solves the consistent singular system to
+the pseudo-inverse solution instead (checked against a dense eigh pseudo-inverse by hand:
+same C to the 7 printed digits; the dense eigh is too slow for CI).
+"""
+
+import numpy as np
+import pytest
+
+import emt
+import pack
+from pack.moduli import moduli
+from pack import stiffness
+
+SEED = 1  # the seed whose moduli did not converge before the fix (residual 3.354e-01)
+PRESSURE = 1e5  # [Pa]
+FRICTION = 0.3
+#: Compression force tolerance of the quick validation preset (validation/scenes/quick.toml).
+FORCE_TOL = 1e-6
+#: A shift 100x the default (still far below the stiffness of every loaded mode after refinement).
+LARGER_SHIFT = 100.0 * stiffness.NULLSPACE_SHIFT
+#: Both solves stop at relative residual < 1e-11 (refinement target 1e-3 x the 1e-8 tolerance); C is
+#: quadratic in the forces, so two solutions of that accuracy agree to far better than 1e-7.
+SHIFT_INDEPENDENCE = 1e-7
+
+
+@pytest.fixture(scope="module")
+def frictional_pack():
+    state = pack.random_pack(n=200, diameters=(0.9e-3, 1.1e-3), distribution="uniform", seed=SEED)
+    comp = pack.compress_frictional(state, grains=emt.GLASS, pressure=PRESSURE, friction=FRICTION,
+                                    force_tol=FORCE_TOL, max_iterations=200_000)
+    assert comp.converged
+    return comp.state
+
+
+@pytest.fixture(scope="module")
+def result(frictional_pack):
+    return moduli(frictional_pack, method="linear-response", tangential=True)
+
+
+def test_frictional_pack_moduli_converge(result):
+    assert result.converged, f"residual {result.residual:.3e}"
+
+
+def test_frictional_pack_relaxed_is_below_affine(result):
+    assert result.bulk <= result.affine_isotropic.hill.bulk
+    assert result.shear <= result.affine_isotropic.hill.shear
+
+
+def test_frictional_pack_zero_modes_are_reported(result):
+    # the cause of the former failure is present and said: multi-grain zero modes, none a single spin
+    assert result.removed.zero_modes > 0
+
+
+def test_frictional_pack_moduli_do_not_depend_on_the_shift(frictional_pack, result, monkeypatch):
+    # iterative refinement removes the shift s of H + s I: a 100x larger shift gives the same H^+ F
+    monkeypatch.setattr(stiffness, "NULLSPACE_SHIFT", LARGER_SHIFT)
+    other = moduli(frictional_pack, method="linear-response", tangential=True)
+    assert other.converged
+    assert other.removed.regularization > result.removed.regularization
+    assert np.max(np.abs(other.stiffness - result.stiffness)) / np.max(np.abs(result.stiffness)) < SHIFT_INDEPENDENCE

@@ -10,6 +10,7 @@ same C to the 7 printed digits; the dense eigh is too slow for CI).
 """
 
 import numpy as np
+import scipy.sparse as sp
 import pytest
 
 import emt
@@ -27,6 +28,9 @@ LARGER_SHIFT = 100.0 * stiffness.NULLSPACE_SHIFT
 #: Both solves stop at relative residual < 1e-11 (refinement target 1e-3 x the 1e-8 tolerance); C is
 #: quadratic in the forces, so two solutions of that accuracy agree to far better than 1e-7.
 SHIFT_INDEPENDENCE = 1e-7
+#: The range part of the residual falls by s / (lambda + s) ~ 1e-12 per refinement step, so the
+#: stalled residual equals the null-space load to round-off; 1e-9 leaves ample margin.
+NULL_LOAD_ACCURACY = 1e-9
 
 
 @pytest.fixture(scope="module")
@@ -64,3 +68,29 @@ def test_frictional_pack_moduli_do_not_depend_on_the_shift(frictional_pack, resu
     assert other.converged
     assert other.removed.regularization > result.removed.regularization
     assert np.max(np.abs(other.stiffness - result.stiffness)) / np.max(np.abs(result.stiffness)) < SHIFT_INDEPENDENCE
+
+
+def _diagonal_system(diagonal, forces):
+    """A 1-grain, 3-dof system with a hand-made diagonal H [N/m] and affine forces [N]."""
+    h = sp.csr_matrix(np.diag(diagonal))
+    return stiffness.StiffnessSystem(hessian=h, affine_forces=np.asarray(forces, float),
+                                     affine_energy=np.eye(6), dofs_per_grain=3, volume=1.0)
+
+
+def test_consistent_singular_system_converges_to_pseudo_inverse():
+    # F orthogonal to the zero mode (dof 2): the solution is H^+ F and the solve converges
+    f = np.zeros((3, 6)); f[0, 0] = 1.0; f[1, 1] = 2.0
+    sol = stiffness.solve_nonaffine(_diagonal_system([1.0, 4.0, 0.0], f), np.arange(3))
+    assert sol.converged
+    assert sol.zero_modes == 1
+    assert abs(sol.correction[0, 0] - 1.0) < SHIFT_INDEPENDENCE and abs(sol.correction[1, 1] - 1.0) < SHIFT_INDEPENDENCE
+
+
+def test_forces_loading_a_zero_mode_are_flagged():
+    # F with a component on the zero mode: the modulus is undefined, the solve must say so
+    f = np.zeros((3, 6)); f[0, 0] = 1.0; f[2, 0] = 1.0
+    sol = stiffness.solve_nonaffine(_diagonal_system([1.0, 4.0, 0.0], f), np.arange(3))
+    assert not sol.converged
+    # the stalled residual is the null-space load |P_null F| / |F| of the loaded strain
+    null_load = abs(f[2, 0]) / np.linalg.norm(f[:, 0])
+    assert abs(sol.residual - null_load) < NULL_LOAD_ACCURACY

@@ -10,7 +10,10 @@ Sections
 5. Columns: V_S(z), arrivals vs travel-time integral, modal frequencies, a rendered column
 6. Accuracy costs time: error vs wall time per knob and preset
 7. Hard cases
-8. Summary of every check with its tolerance and PASS/FAIL (computed, never asserted)
+8. Hydrate-bearing sediments: dissociation table (S_h, p', phi, Z, K, G from packs and EMT, before/after)
+9. Unsaturated sediments: V_S(z) above a water table on the drying and wetting branches (S4 eqs. 39, 40)
+10. Grid blocks: a demo block grid through the ``emtcal grid`` machinery (flags, ranges, throughput)
+11. Summary of every check with its tolerance and PASS/FAIL (computed, never asserted)
 
 A section whose inputs are missing (a kernel not available, a stage that failed) says so in the page and
 the report goes on. Every check is a :class:`Check` computed from the numbers.
@@ -61,6 +64,17 @@ of a lattice of a few cells per wavelength."""
 NETWORK_EXPONENT_TOL = 0.02
 """Fixed-network exponent d ln K / d ln p vs Hertz's 1/3: the contact network is frozen, so only the
 Hertz law acts; a few per cent from finite-difference pressure steps."""
+
+HYDRATE_SATURATION_TOL = 0.02
+"""|measured S_h - target| of the hydrate packs: hydrate grains are whole grains (one grain of a few hundred
+moves S_h by ~0.005) and relaxation moves the pore volume by ~1 % of phi, which the measured S_h follows."""
+EMT_AFFINE_TOL = 0.05
+"""Pack K and G may exceed the Hertz–Mindlin (affine, S4 Sec. 6) EMT at the pack's own p', phi, Z only by
+this relative slack: the EMT's mean-field contact number and mean grain size are not the pack's
+polydisperse, two-material contact set exactly."""
+UNSAT_EDGE_TOL = 1e-9
+"""Loop samples with |s - p*_m| below this fraction of p*_m are left out of the eq. 39 sign check: there
+p*_wet = p*_dry exactly and only round-off decides which branch is 'stiffer'."""
 
 RANDOM_PACK_NOTE = (
     "EMT curves in section 1 use phi = 0.64 and Z = 6 (random close packing, isostatic); section 3 uses "
@@ -580,6 +594,211 @@ def section_hard(ctx: _Ctx) -> str:
                   [[h["name"], h["converged"], h["residual"], h["iterations"], h["time"], h["verdict"], h["detail"]] for h in hard])
 
 
+# ---- 8 hydrate, 9 unsaturated, 10 grid (issue 7) -----------------------------------------------------------
+def _study(ctx: _Ctx, key: str, what: str):
+    """The study's data, or (None, note) when it was not run or failed."""
+    r = ctx.extra.get(key)
+    if isinstance(r, dict):
+        return r, ""
+    why = ctx.extra.get(f"{key}_error") or (r if isinstance(r, str) else "not run")
+    return None, f"{what}: not run ({why})" if why != "not run" else f"{what}: not run."
+
+
+def section_hydrate(ctx: _Ctx) -> str:
+    names = ("hydrate: all pack stages converged (fraction not converged)",
+             "hydrate: measured S_h vs target before dissociation (max |diff|)",
+             "hydrate: no hydrate left after dissociation (max measured S_h)",
+             "hydrate: pack K, G <= Hertz–Mindlin EMT at the same p', phi, Z (max excess)")
+    r, why = _study(ctx, "hydrate", "Hydrate study")
+    if r is None:
+        for n, tol in zip(names, (0.0, HYDRATE_SATURATION_TOL, 0.0, EMT_AFFINE_TOL)):
+            ctx.checks.append(_check("8 hydrate", n, None, tol, detail=why[:200]))
+        return _note(why)
+    H = {k: i for i, k in enumerate(r["header"])}
+    rows = r["rows"]
+    before = [x for x in rows if x[H["stage"]] == "before"]
+    after = [x for x in rows if x[H["stage"]] == "after"]
+    n_bad = sum(1 for x in rows if not x[H["converged"]])
+    ctx.checks.append(_check("8 hydrate", names[0], n_bad / len(rows) if rows else None, 0.0,
+                             detail=f"{n_bad} of {len(rows)} stages not converged; study wall time {r['wall_time']:.1f} s"))
+    d = [abs(x[H["hydrate_saturation"]] - x[H["hydrate_saturation_target"]]) for x in before]
+    ctx.checks.append(_check("8 hydrate", names[1], max(d) if d else None, HYDRATE_SATURATION_TOL))
+    left = [x[H["hydrate_saturation"]] for x in after]
+    ctx.checks.append(_check("8 hydrate", names[2], max(left) if left else None, 0.0))
+    exc = []
+    for x in rows:
+        for pk, tk in (("bulk_pa", "bulk_hertz_mindlin_pa"), ("shear_pa", "shear_hertz_mindlin_pa")):
+            if np.isfinite(x[H[pk]]) and np.isfinite(x[H[tk]]) and x[H[tk]] > 0:
+                exc.append(x[H[pk]] / x[H[tk]] - 1)
+    ctx.checks.append(_check("8 hydrate", names[3], max(exc) if exc else None, EMT_AFFINE_TOL,
+                             detail="negative: the pack is softer than the affine EMT everywhere"))
+    parts = [f"<p>Quartz packs of {r['n']} grains ({html.escape(r['protocol'])} protocol, seed {r['seed']}, "
+             f"force tolerance {r['force_tol']:.1e}) holding load-bearing methane-hydrate grains that fill a share "
+             f"S_h of the pore volume (validation.hydrate.dissociation_study). Relaxed at p' = "
+             f"{r['effective_pressure'] / 1e6:.3g} MPa; on dissociation the hydrate grains are removed and the pore "
+             f"pressure rises by {r['pore_pressure_rise'] / 1e6:.3g} MPa, so the frame re-relaxes at p' = "
+             f"{(r['effective_pressure'] - r['pore_pressure_rise']) / 1e6:.3g} MPa. EMT columns: Hertz–Mindlin and "
+             f"Walton smooth at each stage's own p', phi, Z (their bulk moduli coincide, so the Walton-smooth K curve lies "
+             f"under the Hertz–Mindlin one in the figure). Study wall time {r['wall_time']:.1f} s.</p>"]
+    hdr = ["S_h target", "S_h measured", "stage", "p' [MPa]", "phi", "phi frame", "Z", "K pack [MPa]", "G pack [MPa]",
+           "K HM [MPa]", "G HM [MPa]", "K Walton smooth [MPa]", "G Walton smooth [MPa]", "converged"]
+    mpa = {"effective_pressure_pa", "bulk_pa", "shear_pa", "bulk_hertz_mindlin_pa", "shear_hertz_mindlin_pa",
+           "bulk_walton_smooth_pa", "shear_walton_smooth_pa"}
+    table = [[v / 1e6 if k in mpa else v for k, v in zip(r["header"], x)] for x in rows]
+    parts.append(_table(hdr, table))
+    parts.append(_table(["S_h", "converged", "K after / before", "G after / before", "frame volumetric strain", "time [s]"],
+                        [[u["hydrate_saturation"], u["converged"], u["bulk_ratio"], u["shear_ratio"],
+                          u["volumetric_strain"], u["wall_time"]] for u in r["runs"]]))
+    plt = _plt()
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    for a, (pk, hk, wk, lab) in zip(ax, (("bulk_pa", "bulk_hertz_mindlin_pa", "bulk_walton_smooth_pa", "K"),
+                                         ("shear_pa", "shear_hertz_mindlin_pa", "shear_walton_smooth_pa", "G"))):
+        for stage_rows, st, col in ((before, "before", "C0"), (after, "after", "C3")):
+            sh = [x[H["hydrate_saturation_target"]] for x in stage_rows]
+            a.plot(sh, [x[H[pk]] / 1e6 for x in stage_rows], "o-", color=col, label=f"pack {st}")
+            a.plot(sh, [x[H[hk]] / 1e6 for x in stage_rows], "--", color=col, label=f"Hertz–Mindlin {st}")
+            a.plot(sh, [x[H[wk]] / 1e6 for x in stage_rows], ":", color=col, label=f"Walton smooth {st}")
+        a.set_xlabel("hydrate saturation S_h [-]")
+        a.set_ylabel(f"{lab} [MPa]")
+        a.grid(True, alpha=0.3)
+        a.legend(fontsize=7)
+    parts.insert(1, _img(fig))
+    return "\n".join(parts)
+
+
+def section_unsaturated(ctx: _Ctx) -> str:
+    names = ("unsaturated: wetting branch stiffer than drying somewhere above the water table (S4 Sec. 7; depth samples)",
+             "unsaturated: loop at fixed net stress: wetting stiffer exactly where s < p*_m (S4 eq. 39; mismatched samples)",
+             "unsaturated: Bishop's stress (S4 eq. 38) never makes the wetting branch stiffer (loop samples)")
+    r, why = _study(ctx, "unsaturated", "Unsaturated study")
+    if r is None:
+        for n, tol, rel in zip(names, (1, 0, 0), (">=", "<=", "<=")):
+            ctx.checks.append(_check("9 unsaturated", n, None, tol, rel, detail=why[:200]))
+        return _note(why)
+    H = {k: i for i, k in enumerate(r["header"])}
+    rows = np.array(r["rows"], float)
+    z = rows[:, H["depth_m"]]
+    zw = r["spec"]["water_table_depth"]
+    vd, vw = rows[:, H["s_speed_drying_m_s"]], rows[:, H["s_speed_wetting_m_s"]]
+    stiffer = np.array(r["wetting_stiffer"], bool) & (z < zw)
+    ctx.checks.append(_check("9 unsaturated", names[0], int(stiffer.sum()), 1, ">=",
+                             detail=(f"wetting stiffer at z = {z[stiffer].min():.3g}-{z[stiffer].max():.3g} m"
+                                     if stiffer.any() else "wetting never stiffer above the table")))
+    lp = r["loop"]
+    # S4 eq. 39: p*_wet - p*_dry = (s - p*_m)(chi_wet - chi_dry), chi = (S_r - S_rm)/(1 - S_rm), and S_r,wet <
+    # S_r,dry on the loop, so the wetting branch is stiffer exactly where s < p*_m (G increases with p*)
+    s_l = np.array(lp["suction"])
+    pm = r["spec"]["meniscus_stress"]
+    srd, srw = np.array(lp["saturation_drying"]), np.array(lp["saturation_wetting"])
+    use = (np.abs(s_l - pm) > UNSAT_EDGE_TOL * pm) & (srw < srd)
+    seen = np.array(lp["shear_wetting"]) > np.array(lp["shear_drying"])
+    mism = int(np.count_nonzero(seen[use] != (s_l[use] < pm)))
+    ctx.checks.append(_check("9 unsaturated", names[1], mism if use.any() else None, 0,
+                             detail=f"{int(use.sum())} loop samples with S_r,wet < S_r,dry (p = {lp['net_stress'] / 1e3:.3g} kPa)"))
+    bw, bd = np.array(lp["bishop_wetting"]), np.array(lp["bishop_drying"])
+    ctx.checks.append(_check("9 unsaturated", names[2], int(np.count_nonzero(bw[1:] > bd[1:])), 0,
+                             detail="s > 0 samples of the loop at fixed net stress"))
+    sp = r["spec"]
+    gain = vw - vd
+    k = int(np.argmax(gain))
+    parts = [f"<p>Sand column (grain {html.escape(sp['grain'])}, D50 = {sp['diameter'] * 1e3:.3g} mm, phi = "
+             f"{sp['solid_fraction']}, K_0 = {sp['earth_pressure_coefficient']}, height {sp['height']} m) with a water table "
+             f"at z_w = {zw} m; suction s = rho_w g (z_w - z) above it; S_r from the drying or wetting van Genuchten "
+             f"branch; intergranular stress p* of S4 eq. 39 (p*_m = {sp['meniscus_stress'] / 1e3:.3g} kPa), G of S4 "
+             f"eq. 40 ({html.escape(r['model'])}), V_S = sqrt(G / rho) (S4 eq. 11). The wetting branch is stiffer at "
+             f"{int(stiffer.sum())} of {int((z < zw).sum())} depth samples above the table; largest gain "
+             f"{gain[k]:.3g} m/s ({100 * gain[k] / vd[k]:.3g} %) at z = {z[k]:.3g} m (s = {rows[k, H['suction_pa']] / 1e3:.3g} kPa).</p>"]
+    plt = _plt()
+    fig, ax = plt.subplots(1, 3, figsize=(13, 4))
+    ax[0].plot(vd, z, "-", label="drying")
+    ax[0].plot(vw, z, "--", label="wetting")
+    if stiffer.any():
+        ax[0].plot(vw[stiffer], z[stiffer], ".", color="C2", ms=3, label="wetting stiffer")
+    ax[1].plot(rows[:, H["saturation_drying"]], z, "-", label="drying")
+    ax[1].plot(rows[:, H["saturation_wetting"]], z, "--", label="wetting")
+    for a in ax[:2]:
+        a.axhline(zw, color="b", lw=0.8, label="water table")
+        a.invert_yaxis()
+        a.set_ylabel("depth z [m]")
+    ax[0].set_xlabel("V_S [m/s]")
+    ax[1].set_xlabel("degree of saturation S_r [-]")
+    s_k = np.array(lp["suction"]) / 1e3
+    ax[2].plot(s_k, np.array(lp["shear_drying"]) / 1e6, "-", color="C0", label="drying, eq. 39")
+    ax[2].plot(s_k, np.array(lp["shear_wetting"]) / 1e6, "--", color="C0", label="wetting, eq. 39")
+    ax[2].plot(s_k, bd / 1e6, "-", color="C1", label="drying, Bishop eq. 38")
+    ax[2].plot(s_k, bw / 1e6, "--", color="C1", label="wetting, Bishop eq. 38")
+    ax[2].set_xlabel("suction s [kPa] (fixed net stress)")
+    ax[2].set_ylabel("G [MPa]")
+    for a in ax:
+        a.grid(True, alpha=0.3)
+        a.legend(fontsize=7)
+    parts.append(_img(fig))
+    step = max(1, len(rows) // 15)
+    sel = list(range(0, len(rows), step))
+    if len(rows) - 1 not in sel:
+        sel.append(len(rows) - 1)
+    parts.append(_table(["z [m]", "s [kPa]", "S_r drying", "S_r wetting", "p* drying [kPa]", "p* wetting [kPa]",
+                         "V_S drying [m/s]", "V_S wetting [m/s]", "wetting stiffer"],
+                        [[rows[i, 0], rows[i, 1] / 1e3, rows[i, 2], rows[i, 3], rows[i, 4] / 1e3, rows[i, 5] / 1e3,
+                          rows[i, 6], rows[i, 7], bool(r["wetting_stiffer"][i])] for i in sel]))
+    return "\n".join(parts)
+
+
+def section_grid(ctx: _Ctx) -> str:
+    names = ("grid: cells flagged outside the calibrated range match p' outside [p_min, p_max] (mismatched cells)",
+             "grid: flagged cells get NaN and are counted (cells whose NaN != flag)",
+             "grid: the demo has flagged cells at both ends of the range (flagged count)")
+    r, why = _study(ctx, "grid", "Grid study")
+    if r is None:
+        for n, tol, rel in zip(names, (0, 0, 1), ("<=", "<=", ">=")):
+            ctx.checks.append(_check("10 grid", n, None, tol, rel, detail=why[:200]))
+        return _note(why)
+    fc = r["flag_counts"]
+    ctx.checks.append(_check("10 grid", names[0], r["flag_mismatch"], 0,
+                             detail=f"{r['expected_flagged']} cells expected outside the range"))
+    counted = abs(fc.get("flagged", -1) - r["expected_flagged"])
+    ctx.checks.append(_check("10 grid", names[1], r["nan_mismatch"] + counted, 0,
+                             detail=f"{fc.get('flagged')} flagged reported, {r['expected_flagged']} expected"))
+    lo, hi = r["pressure_range"]
+    ends = min(fc.get("below_range", 0), fc.get("above_range", 0)) if "below_range" in fc else fc.get("flagged", 0)
+    ctx.checks.append(_check("10 grid", names[2], ends, 1, ">=", detail=", ".join(f"{k}: {v}" for k, v in fc.items())))
+    parts = [f"<p>A layered block grid ({' x '.join(map(str, r['shape']))} = {r['n_cells']} hexahedra, written with "
+             f"validation.grid.create_grid and evaluated by run_grid, the <code>emtcal grid</code> driver) with hydrostatic "
+             f"pore pressure and mean total stress p = u + (1 + 2 K_0)/3 (rho_b - rho_w) g z; its depth span makes p' = p - u "
+             f"run from {r['effective_stress'][0]:.3g} to {r['effective_stress'][1]:.3g} Pa, across the {html.escape(r['law'])}'s "
+             f"calibrated range [{lo:.3g}, {hi:.3g}] Pa. Files: {html.escape(', '.join(Path(f).name for f in r['files']))} "
+             f"(in {html.escape(str(Path(r['files'][0]).parent))}).</p>"]
+    parts.append(_table(["quantity", "value"], [
+        ["cells", r["n_cells"]], ["flagged (any bit)", fc.get("flagged")],
+        *[[f"flag {k}", v] for k, v in fc.items() if k != "flagged"],
+        ["expected outside [p_min, p_max] (computed here)", r["expected_flagged"]],
+        ["K range, unflagged [MPa]", f"{r['bulk_modulus'][0] / 1e6:.4g} - {r['bulk_modulus'][1] / 1e6:.4g}"],
+        ["G range, unflagged [MPa]", f"{r['shear_modulus'][0] / 1e6:.4g} - {r['shear_modulus'][1] / 1e6:.4g}"],
+        ["V_S range, unflagged [m/s]", f"{r['s_speed'][0]:.4g} - {r['s_speed'][1]:.4g}"],
+        ["wall time, read to write [s]", r["wall_time"]],
+        ["throughput [cells/s] (shared 2-core machine)", r["cells_per_second"]]]))
+    plt = _plt()
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    depth = np.array(r["depth"])
+    peff = np.array(r["cell_effective_stress"])
+    vs = np.array(r["cell_s_speed"])
+    flag = np.array(r["cell_flag"]) != 0
+    ax[0].semilogx(peff[~flag], depth[~flag], "o", ms=3, mfc="none", label="evaluated")
+    ax[0].semilogx(peff[flag], depth[flag], "x", color="C3", ms=4, label="flagged (NaN moduli)")
+    for x in (lo, hi):
+        ax[0].axvline(x, color="k", lw=0.8)
+    ax[0].set_xlabel("effective stress p' [Pa] (lines: calibrated range)")
+    ax[1].plot(vs[~flag], depth[~flag], "o", ms=3, mfc="none", label="V_S of evaluated cells")
+    ax[1].set_xlabel("V_S [m/s]")
+    for a in ax:
+        a.invert_yaxis()
+        a.set_ylabel("cell centre depth [m]")
+        a.grid(True, alpha=0.3)
+        a.legend(fontsize=7)
+    parts.insert(1, _img(fig))
+    return "\n".join(parts)
+
+
 def checks_table(checks) -> list[list]:
     return [[c.section, c.name, c.value, (c.relation + " " + _fmt(c.tolerance)) if c.tolerance is not None else "", c.verdict, c.detail] for c in checks]
 
@@ -596,6 +815,9 @@ SECTIONS: tuple[tuple[str, Callable], ...] = (
     ("5 Columns", section_columns),
     ("6 Accuracy costs time", section_accuracy),
     ("7 Hard cases", section_hard),
+    ("8 Hydrate-bearing sediments", section_hydrate),
+    ("9 Unsaturated sediments", section_unsaturated),
+    ("10 Grid blocks", section_grid),
 )
 
 CSS = """body{font-family:sans-serif;max-width:1200px;margin:auto;padding:1em}table{border-collapse:collapse;margin:.5em 0;font-size:12px}
@@ -638,16 +860,21 @@ def summary_markdown(results: Results, checks=(), wall_time: float | None = None
 
 def make_report(scene: Scene, out: Path, *, cache=None, scheduler=None, workers=None, progress=True,
                 studies=True) -> Report:
-    """Run the scene's pipeline (and the report's studies) and write report.html, results.json, summary.md."""
+    """Run the scene's pipeline (and the report's studies) and write report.html, results.json, summary.md.
+
+    ``studies``: True runs every study of ``validation.studies.STUDIES``, False none (their sections say
+    "not run"), a sequence of names only those (e.g. ``("hydrate", "unsaturated", "grid")``)."""
     from validation import studies as st
 
     t0 = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results = run(scene, cache=cache, scheduler=scheduler, workers=workers, progress=progress)
-    ctx = _Ctx(scene, results, out, cache, workers, scheduler, progress, studies)
-    if studies:
+    ctx = _Ctx(scene, results, out, cache, workers, scheduler, progress, bool(studies))
+    if studies is True:
         st.run_studies(ctx)
+    elif studies:
+        st.run_studies(ctx, names=tuple(studies))
     body = []
     for title, fn in SECTIONS:
         try:
@@ -656,7 +883,7 @@ def make_report(scene: Scene, out: Path, *, cache=None, scheduler=None, workers=
             content = _note(f"Section failed: {type(exc).__name__}: {exc}") + f"<pre>{html.escape(traceback.format_exc()[-1500:])}</pre>"
         body.append(f"<h2>{html.escape(title)}</h2>\n{content}")
     wall = time.perf_counter() - t0
-    body.append("<h2>8 Summary of checks</h2>\n" + section_summary(ctx))
+    body.append(f"<h2>{len(SECTIONS) + 1} Summary of checks</h2>\n" + section_summary(ctx))
     stages = _table(["stage", "status", "time [s]", "message"], [[s.name, s.status, s.wall_time, s.message[:300]] for s in results.stages])
     prov = _table(["item", "value"], [["scene", f"{scene.name} ({scene.source})"], ["scene hash", results.scene_hash],
                                       ["code hash", results.code], ["effects", ", ".join(results.effects)],

@@ -162,6 +162,8 @@ SCHEMA: dict[str, dict[str, _Key]] = {
         "probe_strain": _Key("float", 1e-7, _rng(0, 1e-2), "Strain amplitude of the strain probe"),
         "mesh_elements": _Key("int", 100, _rng(2, 10**6, True, True), "Elements along the column height"),
         "time_step": _Key("float", 0.0, _rng(0, 1, True), "Time step of the wave run; 0 = solver's stable default", "s"),
+        "hydrate_pack_size": _Key("int", 200, _rng(10, 10**6, True, True), "Sediment grains per pack of the report's hydrate dissociation study"),
+        "hydrate_saturations": _Key("floats", [0.0, 0.2, 0.4], _rng(0, 0.6, True, True), "Hydrate saturations S_h of the report's dissociation study"),
     },
 }
 
@@ -311,7 +313,8 @@ class EffectsSpec:
 
 @dataclass(frozen=True)
 class PresetSpec:
-    """Accuracy knobs: pack size [-], force tolerance [-], probe strain [-], mesh elements [-], time step [s]."""
+    """Accuracy knobs: pack size [-], force tolerance [-], probe strain [-], mesh elements [-], time step [s];
+    hydrate study pack size [-] and hydrate saturations S_h [-] of the report's dissociation study."""
 
     name: str
     pack_size: int
@@ -320,6 +323,8 @@ class PresetSpec:
     probe_strain: float
     mesh_elements: int
     time_step: float
+    hydrate_pack_size: int = 200
+    hydrate_saturations: tuple = (0.0, 0.2, 0.4)
 
 
 @dataclass(frozen=True)
@@ -435,6 +440,9 @@ def parse_scene(data: dict, source: str = "<dict>") -> Scene:
     if p["kind"] == "lattice" and len(p["seeds"]) > 1:
         _fail("pack.seeds", p["seeds"], "a single seed for a lattice pack (it is deterministic)")
 
+    if not sections["preset"]["hydrate_saturations"]:
+        _fail("preset.hydrate_saturations", sections["preset"]["hydrate_saturations"], "a non-empty list of S_h in [0, 0.6]")
+
     c = sections["column"]
     for i, z in enumerate(c["receivers"]):
         if z > c["height"]:
@@ -449,7 +457,7 @@ def parse_scene(data: dict, source: str = "<dict>") -> Scene:
         ),
         column=ColumnSpec(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in c.items()}),
         effects=EffectsSpec(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in e.items()}),
-        preset=PresetSpec(**sections["preset"]),
+        preset=PresetSpec(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in sections["preset"].items()}),
         source=source,
     )
 

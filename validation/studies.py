@@ -1,6 +1,8 @@
 """Studies the report runs next to a scene's pipeline: the FCC lattice wave test, accuracy-vs-time per
-knob, hard cases and the rendered column. Each study stores plain data in ``ctx.extra``; a study whose
-kernels are missing stores the reason instead, never raises.
+knob, hard cases, the rendered column, and the issue-7 studies: hydrate dissociation
+(validation.hydrate), an unsaturated column on drying and wetting branches (validation.unsaturated) and a
+demo block grid through the ``emtcal grid`` machinery (validation.grid). Each study stores plain data in
+``ctx.extra``; a study whose kernels are missing stores the reason instead, never raises.
 """
 
 from __future__ import annotations
@@ -14,7 +16,8 @@ import numpy as np
 from validation.pipeline import PackCase, PackCaseResult, pack_cases, run_pack_case, _need, Unavailable
 from validation.sweep import Progress, sweep
 
-__all__ = ["run_studies", "fcc_wave_study", "accuracy_study", "hard_cases"]
+__all__ = ["run_studies", "STUDIES", "fcc_wave_study", "accuracy_study", "hard_cases", "hydrate_study",
+           "unsaturated_study", "grid_study"]
 
 FCC_CELLS = 4
 """FCC unit cells per side of the wave-test lattice (4^3 x 4 = 256 grains): long enough for a clean
@@ -27,10 +30,27 @@ def _err(exc: Exception) -> str:
     return f"{type(exc).__name__}: {exc}"
 
 
-def run_studies(ctx) -> None:
-    """Run every study, storing results (or reasons) in ``ctx.extra``."""
-    for name, fn in (("fcc", fcc_wave_study), ("fixed_network", fixed_network_study), ("accuracy", accuracy_study),
-                     ("hard", hard_cases), ("column_render", column_render)):
+STUDIES = ("fcc", "fixed_network", "accuracy", "hard", "column_render", "hydrate", "unsaturated", "grid")
+"""Names of the studies, in run order (keys of ``ctx.extra``)."""
+
+
+def run_studies(ctx, names=None) -> None:
+    """Run every study (or only those in ``names``, a subset of :data:`STUDIES`), storing results (or
+    reasons) in ``ctx.extra``; a failing study stores ``None`` and ``<name>_error``, it never raises."""
+    import sys
+
+    mod = sys.modules[__name__]  # looked up at call time, so a replaced study function is the one run
+    table = {"fcc": "fcc_wave_study", "fixed_network": "fixed_network_study", "accuracy": "accuracy_study",
+             "hard": "hard_cases", "column_render": "column_render", "hydrate": "hydrate_study",
+             "unsaturated": "unsaturated_study", "grid": "grid_study"}
+    wanted = STUDIES if names is None else tuple(names)
+    unknown = sorted(set(wanted) - set(STUDIES))
+    if unknown:
+        raise ValueError(f"studies {unknown} are unknown; allowed: {list(STUDIES)}")
+    for name in STUDIES:
+        if name not in wanted:
+            continue
+        fn = getattr(mod, table[name])
         t = time.perf_counter()
         try:
             ctx.extra[name] = fn(ctx)
@@ -235,3 +255,151 @@ def column_render(ctx):
         return f"<p>Column ({_html.escape(ctx.results.laws[0].protocol)} law) coloured by shear-wave speed:</p>" + _img_file(path)
     except Exception as exc:
         return f'<p class="note">Rendered column: rendering unavailable ({_html.escape(_err(exc))}).</p>'
+
+
+# ---- issue 7: hydrate-bearing sediments ------------------------------------------------------------------
+HYDRATE_EFFECTIVE_PRESSURE = 1e6
+"""p' before dissociation [Pa] of the report's hydrate study (the default of validation.hydrate.HydrateSpec:
+a sand ~100 m below the sea floor)."""
+HYDRATE_PORE_PRESSURE_RISE = 5e5
+"""Delta u on dissociation [Pa]: p' after = 0.5 MPa (HydrateSpec default)."""
+
+
+def hydrate_study(ctx):
+    """Dissociation table over the preset's S_h (validation.hydrate.dissociation_study): quartz + hydrate
+    packs of ``preset.hydrate_pack_size`` grains relaxed at p', hydrate removed, re-relaxed at p' - Delta u.
+    Returns plain data: header, rows (ROW_HEADER order), per-run ratios, converged, wall time [s]."""
+    from validation.hydrate import HydrateSpec, dissociation_study
+
+    scene = ctx.scene
+    pr = scene.preset
+    spec = HydrateSpec(n=int(pr.hydrate_pack_size), effective_pressure=HYDRATE_EFFECTIVE_PRESSURE,
+                       pore_pressure_rise=HYDRATE_PORE_PRESSURE_RISE, diameters=tuple(scene.pack.diameters),
+                       seed=int(scene.pack.seeds[0]), force_tol=float(pr.force_tol),
+                       max_iterations=int(pr.max_iterations), tangential="tangential" in scene.effects,
+                       protocol="frictionless")
+    bar = Progress("hydrate dissociation", 1, enabled=getattr(ctx, "progress", False))
+    r = dissociation_study(tuple(pr.hydrate_saturations), spec)
+    bar.update()
+    runs = [{"hydrate_saturation": float(x.spec.hydrate_saturation), "converged": bool(x.converged),
+             "bulk_ratio": float(x.bulk_ratio), "shear_ratio": float(x.shear_ratio),
+             "volumetric_strain": float(x.volumetric_strain), "wall_time": float(x.wall_time),
+             "before_residual": float(getattr(x.before, "residual", float("nan"))),
+             "after_residual": float(getattr(x.after, "residual", float("nan")))} for x in r.runs]
+    return {"header": list(r.header), "rows": [[v if isinstance(v, (str, bool)) else float(v) for v in row] for row in r.rows],
+            "runs": runs, "converged": bool(r.converged), "wall_time": float(r.wall_time), "seed": int(r.seed),
+            "n": spec.n, "protocol": spec.protocol,
+            "effective_pressure": spec.effective_pressure, "pore_pressure_rise": spec.pore_pressure_rise,
+            "force_tol": spec.force_tol}
+
+
+# ---- issue 7: unsaturated sediments ---------------------------------------------------------------------
+UNSATURATED_TABLE_ROWS = 16
+"""Depth samples shown in the unsaturated table (the full profile is in results.json)."""
+
+
+def unsaturated_study(ctx):
+    """V_S(z) of the default sand column above a water table on the drying and wetting branches (S4 eqs.
+    39, 40; validation.unsaturated.unsaturated_profile) and the drying-wetting loop at fixed net stress
+    (hysteresis_loop, S4 eq. 39 vs Bishop eq. 38). Plain data (lists, SI)."""
+    from validation.unsaturated import UnsaturatedProfileResult, UnsaturatedSpec, hysteresis_loop, unsaturated_profile
+
+    spec = UnsaturatedSpec()
+    prof = unsaturated_profile(spec)
+    loop = hysteresis_loop(spec)
+    L = lambda a: [float(v) for v in np.asarray(a, float)]  # noqa: E731
+    return {"spec": {"water_table_depth": spec.water_table_depth, "height": spec.height,
+                     "meniscus_stress": spec.meniscus_stress, "diameter": spec.diameter,
+                     "solid_fraction": spec.solid_fraction, "grain": spec.grain.name,
+                     "earth_pressure_coefficient": spec.earth_pressure_coefficient},
+            "header": list(UnsaturatedProfileResult.ROW_HEADER), "rows": [list(r) for r in prof.rows],
+            "wetting_stiffer": [bool(v) for v in prof.wetting_stiffer()], "model": prof.model,
+            "converged": bool(prof.converged), "wall_time": float(prof.wall_time + loop.wall_time),
+            "loop": {"suction": L(loop.suction), "net_stress": 20e3,
+                     "saturation_drying": L(loop.saturation["drying"]), "saturation_wetting": L(loop.saturation["wetting"]),
+                     "shear_drying": L(loop.shear_modulus["drying"]), "shear_wetting": L(loop.shear_modulus["wetting"]),
+                     "bishop_drying": L(loop.shear_modulus_bishop["drying"]),
+                     "bishop_wetting": L(loop.shear_modulus_bishop["wetting"])}}
+
+
+# ---- issue 7: grid blocks -------------------------------------------------------------------------------
+GRID_SHAPE = (6, 6, 20)
+"""Cells of the demo block grid in x, y, z (720 hexahedra): small enough for the quick preset, 20 layers to
+span the calibrated range and beyond it in depth."""
+GRID_SPACING = 25.0
+"""Lateral cell size of the demo grid [m]."""
+GRID_EARTH_PRESSURE = 0.5
+"""K_0 of the demo grid: mean stress p = sigma_v (1 + 2 K_0)/3 [-]."""
+GRID_BULK_DENSITY = 2000.0
+"""Bulk density of the demo grid's overburden [kg/m^3]."""
+GRID_RANGE_MARGIN = 2.0
+"""The grid's effective stress spans [p_min / 2, 2 p_max] of the law's calibrated range, so that cells are
+flagged at both ends (the point of the demo) [-]."""
+GRAVITY = 9.80665
+"""Standard gravity [m/s^2]."""
+
+
+def _grid_law(ctx):
+    """The scene's calibrated law (first protocol) as (JSON text, label), else the uncalibrated
+    Hertz–Mindlin law of the scene's grain."""
+    import emt
+
+    laws = getattr(ctx.results, "laws", None) or []
+    if laws:
+        return laws[0].law_json, f"calibrated law ({laws[0].protocol} packs)"
+    law = emt.ElasticLaw.hertz_mindlin(ctx.scene.grains.grain())
+    return law.to_json(), "uncalibrated Hertz–Mindlin law (no calibrated law in this run)"
+
+
+def grid_study(ctx):
+    """A layered block grid written with validation.grid.create_grid and evaluated with run_grid (the
+    ``emtcal grid`` driver): hydrostatic pore water, mean total stress p = (1 + 2 K_0)/3 rho_b g z, the depth
+    span chosen so p' = p - u crosses both ends of the law's calibrated range. Returns plain data: flag
+    counts, the independently expected flags, K/G/V_S ranges [Pa, m/s], throughput [cells/s]."""
+    import emt
+
+    from validation.grid import FLAG_NAMES, read_grid, run_grid, create_grid
+    from validation.unsaturated import WATER_DENSITY
+
+    law_json, label = _grid_law(ctx)
+    law = emt.ElasticLaw.from_json(law_json)
+    lo, hi = (float(x) for x in law.pressure_range)
+    gamma_eff = (1 + 2 * GRID_EARTH_PRESSURE) / 3 * (GRID_BULK_DENSITY - WATER_DENSITY) * GRAVITY   # dp'/dz [Pa/m]
+    z_top, z_bot = lo / GRID_RANGE_MARGIN / gamma_eff, hi * GRID_RANGE_MARGIN / gamma_eff
+    nx, ny, nz = GRID_SHAPE
+    # layer thickness grows geometrically so the log-spaced stress range is sampled evenly
+    zs = np.geomspace(z_top, z_bot, nz + 1)
+    xs = np.arange(nx + 1) * GRID_SPACING
+    ys = np.arange(ny + 1) * GRID_SPACING
+    X, Y, Z = np.meshgrid(xs, ys, zs, indexing="ij")
+    points = np.column_stack([X.ravel(), Y.ravel(), -Z.ravel()])
+    idx = np.arange(points.shape[0]).reshape(nx + 1, ny + 1, nz + 1)
+    conn = np.array([[idx[i, j, k], idx[i + 1, j, k], idx[i + 1, j + 1, k], idx[i, j + 1, k],
+                      idx[i, j, k + 1], idx[i + 1, j, k + 1], idx[i + 1, j + 1, k + 1], idx[i, j + 1, k + 1]]
+                     for i in range(nx) for j in range(ny) for k in range(nz)])
+    depth = -points[conn].mean(axis=1)[:, 2]
+    pore = WATER_DENSITY * GRAVITY * depth                                   # hydrostatic u [Pa]
+    total = pore + gamma_eff * depth      # p = u + (1 + 2 K_0)/3 (rho_b - rho_w) g z: p' = gamma_eff z [Pa]
+    out_dir = ctx.out / "grid"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "law.json").write_text(law_json)
+    create_grid(out_dir / "blocks.vtu", points, [("hexahedron", conn)], {"total_stress": total, "pore_pressure": pore})
+    gr = run_grid(out_dir / "law.json", out_dir / "blocks.vtu", out_dir / "blocks_moduli.vtu")
+    f = read_grid(gr.out).cell_fields
+    flag = np.asarray(f["emtcal_flag"], np.int64)
+    peff = np.asarray(f["effective_stress"], float)
+    K, G, vs = (np.asarray(f[k], float) for k in ("bulk_modulus", "shear_modulus", "s_speed"))
+    expected = (peff < lo) | (peff > hi)          # outside the calibrated range, computed here independently
+    ok = flag == 0
+    nan_any = ~np.isfinite(K) | ~np.isfinite(G) | ~np.isfinite(vs)
+    rng = lambda a: [float(np.min(a[ok])), float(np.max(a[ok]))] if ok.any() else [float("nan")] * 2  # noqa: E731
+    return {"law": label, "pressure_range": [lo, hi], "n_cells": int(gr.n_cells), "shape": list(GRID_SHAPE),
+            "flag_counts": {k: int(v) for k, v in gr.flag_counts.items()}, "flag_names": {str(b): n for b, n in FLAG_NAMES.items()},
+            "expected_flagged": int(expected.sum()), "flag_mismatch": int(np.count_nonzero((flag != 0) != expected)),
+            "nan_mismatch": int(np.count_nonzero(nan_any != (flag != 0))),
+            "effective_stress": [float(peff.min()), float(peff.max())], "bulk_modulus": rng(K),
+            "shear_modulus": rng(G), "s_speed": rng(vs), "wall_time": float(gr.wall_time),
+            "cells_per_second": float(gr.cells_per_second), "converged": bool(gr.converged),
+            "depth": [float(v) for v in depth], "cell_effective_stress": [float(v) for v in peff],
+            "cell_s_speed": [float(v) for v in vs], "cell_flag": [int(v) for v in flag],
+            "files": [str(out_dir / "law.json"), str(out_dir / "blocks.vtu"), str(gr.out)]}

@@ -1,0 +1,102 @@
+"""The report's issue-7 sections: hydrate dissociation, unsaturated column, grid blocks (tables, figures,
+computed checks; a failing study is a reported item, never a crash)."""
+
+import pytest
+
+from validation.report import make_report
+from validation.scenes import SceneError, load_scene, parse_scene
+
+ISSUE7 = ("hydrate", "unsaturated", "grid")
+SECTIONS = {"8 hydrate": "<h2>8 Hydrate-bearing sediments</h2>", "9 unsaturated": "<h2>9 Unsaturated sediments</h2>",
+            "10 grid": "<h2>10 Grid blocks</h2>"}
+HYDRATE_KNOBS = dict(hydrate_pack_size=50, hydrate_saturations=[0.0, 0.3])
+"""A 50-grain hydrate pack at two saturations: the dissociation study in about a second (CI time)."""
+
+
+def _section(text, title):
+    start = text.index(title)
+    end = text.find("<h2>", start + len(title))
+    return text[start:end]
+
+
+@pytest.fixture(scope="module")
+def report7(tiny_scene, tiny_results, tmp_path_factory):
+    _, cache = tiny_results
+    scene = tiny_scene.with_preset(**HYDRATE_KNOBS)
+    return make_report(scene, tmp_path_factory.mktemp("report7"), cache=cache, workers=1, progress=False,
+                       studies=ISSUE7)
+
+
+def test_issue7_sections_appear_with_a_table_and_a_figure(report7):
+    text = report7.html.read_text()
+    for title in SECTIONS.values():
+        sec = _section(text, title)
+        assert "<table>" in sec and "data:image/png;base64," in sec, title
+
+
+def test_summary_section_follows_the_new_sections(report7):
+    assert "<h2>11 Summary of checks</h2>" in report7.html.read_text()
+
+
+def test_issue7_checks_are_in_the_summary_and_evaluated(report7):
+    for section in SECTIONS:
+        mine = [c for c in report7.checks if c.section == section]
+        assert mine, section
+        assert all(c.passed is not None for c in mine), [c for c in mine if c.passed is None]
+        assert f"| {section} |" in report7.summary
+
+
+def test_grid_check_counts_flagged_cells(report7):
+    names = [c.name for c in report7.checks if c.section == "10 grid"]
+    assert any("flagged cells get NaN and are counted" in n for n in names)
+
+
+def test_hydrate_table_has_before_and_after_row_per_saturation(report7):
+    sec = _section(report7.html.read_text(), SECTIONS["8 hydrate"])
+    assert sec.count("<td>before</td>") == len(HYDRATE_KNOBS["hydrate_saturations"])
+    assert sec.count("<td>after</td>") == len(HYDRATE_KNOBS["hydrate_saturations"])
+
+
+def test_a_failing_issue7_study_is_a_reported_item(tiny_scene, tiny_results, tmp_path, monkeypatch):
+    from validation import studies
+
+    def boom(ctx):
+        raise RuntimeError("hydrate kernel exploded")
+
+    monkeypatch.setattr(studies, "hydrate_study", boom)
+    _, cache = tiny_results
+    rep = make_report(tiny_scene, tmp_path, cache=cache, workers=1, progress=False, studies=("hydrate",))
+    sec = _section(rep.html.read_text(), SECTIONS["8 hydrate"])
+    assert "hydrate kernel exploded" in sec
+    mine = [c for c in rep.checks if c.section == "8 hydrate"]
+    assert mine and all(c.verdict == "N/A" for c in mine)
+
+
+def test_unknown_study_name_is_rejected():
+    from validation import studies
+
+    class Ctx:
+        extra = {}
+
+    with pytest.raises(ValueError, match="unknown"):
+        studies.run_studies(Ctx, names=("hydrat",))
+
+
+def test_presets_size_the_hydrate_study():
+    quick, standard = load_scene("quick").preset, load_scene("standard").preset
+    assert len(quick.hydrate_saturations) < len(standard.hydrate_saturations)
+    assert quick.hydrate_pack_size <= standard.hydrate_pack_size
+
+
+def test_hydrate_saturation_outside_range_is_a_scene_error():
+    d = load_scene("quick").to_dict()
+    d["preset"]["hydrate_saturations"] = [0.0, 0.7]
+    with pytest.raises(SceneError, match=r"preset.hydrate_saturations\[1\]"):
+        parse_scene(d)
+
+
+def test_empty_hydrate_saturations_is_a_scene_error():
+    d = load_scene("quick").to_dict()
+    d["preset"]["hydrate_saturations"] = []
+    with pytest.raises(SceneError, match="non-empty"):
+        parse_scene(d)

@@ -757,8 +757,12 @@ def section_grid(ctx: _Ctx) -> str:
     ctx.checks.append(_check("10 grid", names[0], r["flag_mismatch"], 0,
                              detail=f"{r['expected_flagged']} cells expected outside the range"))
     counted = abs(fc.get("flagged", -1) - r["expected_flagged"])
-    ctx.checks.append(_check("10 grid", names[1], r["nan_mismatch"] + counted, 0,
-                             detail=f"{fc.get('flagged')} flagged reported, {r['expected_flagged']} expected"))
+    th = r.get("throughput") or {}
+    th_bad = (th.get("nan_mismatch", 0) + abs(th.get("flagged", 0) - th.get("expected_flagged", 0))) if th else 0
+    ctx.checks.append(_check("10 grid", names[1], r["nan_mismatch"] + counted + th_bad, 0,
+                             detail=f"file demo: {fc.get('flagged')} flagged reported, {r['expected_flagged']} expected"
+                                    + (f"; throughput run: {th['flagged']} of {th['cells']}, {th['expected_flagged']} expected"
+                                       if th else "")))
     lo, hi = r["pressure_range"]
     ends = min(fc.get("below_range", 0), fc.get("above_range", 0)) if "below_range" in fc else fc.get("flagged", 0)
     ctx.checks.append(_check("10 grid", names[2], ends, 1, ">=", detail=", ".join(f"{k}: {v}" for k, v in fc.items())))
@@ -776,7 +780,10 @@ def section_grid(ctx: _Ctx) -> str:
         ["G range, unflagged [MPa]", f"{r['shear_modulus'][0] / 1e6:.4g} - {r['shear_modulus'][1] / 1e6:.4g}"],
         ["V_S range, unflagged [m/s]", f"{r['s_speed'][0]:.4g} - {r['s_speed'][1]:.4g}"],
         ["wall time, read to write [s]", r["wall_time"]],
-        ["throughput [cells/s] (shared 2-core machine)", r["cells_per_second"]]]))
+        ["throughput of the file run [cells/s] (720 cells: I/O and set-up dominate)", r["cells_per_second"]],
+        *([[f"throughput in memory, {th['cells']} cells (evaluate_cells, threaded Dask) [cells/s]", th["cells_per_second"]],
+           ["wall time of the in-memory run [s]", th["wall_time"]]] if th else []),
+        ["machine", "shared 2-core machine: timings are indicative"]]))
     plt = _plt()
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
     depth = np.array(r["depth"])

@@ -337,6 +337,11 @@ GRID_RANGE_MARGIN = 2.0
 flagged at both ends (the point of the demo) [-]."""
 GRAVITY = 9.80665
 """Standard gravity [m/s^2]."""
+GRID_THROUGHPUT_CELLS = 200_000
+"""Cells of the in-memory throughput run (validation.grid.evaluate_cells, local threaded Dask): large enough
+that the per-call overhead, which dominates the 720-cell file demo, is amortised; ~1 s on the quick preset."""
+GRID_THROUGHPUT_SEED = 7
+"""Seed of the random p', u of the throughput run."""
 
 
 def _grid_law(ctx):
@@ -355,10 +360,11 @@ def grid_study(ctx):
     """A layered block grid written with validation.grid.create_grid and evaluated with run_grid (the
     ``emtcal grid`` driver): hydrostatic pore water, mean total stress p = (1 + 2 K_0)/3 rho_b g z, the depth
     span chosen so p' = p - u crosses both ends of the law's calibrated range. Returns plain data: flag
-    counts, the independently expected flags, K/G/V_S ranges [Pa, m/s], throughput [cells/s]."""
+    counts, the independently expected flags, K/G/V_S ranges [Pa, m/s], throughput [cells/s] of the file run and
+    of an in-memory evaluate_cells run of GRID_THROUGHPUT_CELLS cells."""
     import emt
 
-    from validation.grid import FLAG_NAMES, read_grid, run_grid, create_grid
+    from validation.grid import FLAG_NAMES, create_grid, evaluate_cells, read_grid, run_grid
     from validation.unsaturated import WATER_DENSITY
 
     law_json, label = _grid_law(ctx)
@@ -393,13 +399,24 @@ def grid_study(ctx):
     ok = flag == 0
     nan_any = ~np.isfinite(K) | ~np.isfinite(G) | ~np.isfinite(vs)
     rng = lambda a: [float(np.min(a[ok])), float(np.max(a[ok]))] if ok.any() else [float("nan")] * 2  # noqa: E731
+    # throughput in memory: random p' log-uniform over the same margins, u uniform in [0, 1 MPa]
+    gen = np.random.default_rng(GRID_THROUGHPUT_SEED)
+    p_t = np.exp(gen.uniform(np.log(lo / GRID_RANGE_MARGIN), np.log(hi * GRID_RANGE_MARGIN), GRID_THROUGHPUT_CELLS))
+    u_t = gen.uniform(0.0, 1e6, GRID_THROUGHPUT_CELLS)
+    cm = evaluate_cells(law, p_t + u_t, u_t)
+    p_back = np.asarray(cm.effective_stress)
+    thr = {"cells": GRID_THROUGHPUT_CELLS, "wall_time": float(cm.wall_time),
+           "cells_per_second": float(GRID_THROUGHPUT_CELLS / cm.wall_time) if cm.wall_time > 0 else float("inf"),
+           "flagged": int(cm.flag_counts["flagged"]),
+           "expected_flagged": int(np.count_nonzero((p_back < lo) | (p_back > hi))),
+           "nan_mismatch": int(np.count_nonzero((~np.isfinite(np.asarray(cm.shear_modulus))) != (np.asarray(cm.flag) != 0)))}
     return {"law": label, "pressure_range": [lo, hi], "n_cells": int(gr.n_cells), "shape": list(GRID_SHAPE),
             "flag_counts": {k: int(v) for k, v in gr.flag_counts.items()}, "flag_names": {str(b): n for b, n in FLAG_NAMES.items()},
             "expected_flagged": int(expected.sum()), "flag_mismatch": int(np.count_nonzero((flag != 0) != expected)),
             "nan_mismatch": int(np.count_nonzero(nan_any != (flag != 0))),
             "effective_stress": [float(peff.min()), float(peff.max())], "bulk_modulus": rng(K),
             "shear_modulus": rng(G), "s_speed": rng(vs), "wall_time": float(gr.wall_time),
-            "cells_per_second": float(gr.cells_per_second), "converged": bool(gr.converged),
+            "cells_per_second": float(gr.cells_per_second), "converged": bool(gr.converged), "throughput": thr,
             "depth": [float(v) for v in depth], "cell_effective_stress": [float(v) for v in peff],
             "cell_s_speed": [float(v) for v in vs], "cell_flag": [int(v) for v in flag],
             "files": [str(out_dir / "law.json"), str(out_dir / "blocks.vtu"), str(gr.out)]}

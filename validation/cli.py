@@ -67,7 +67,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="named accuracy setting = the shipped scene of that name (default: quick)")
     rep.add_argument("--scene", metavar="FILE", default=None, help="use this scene file instead of the preset's")
     rep.add_argument("--skip-studies", action="store_true",
-                     help="only the scene's pipeline (no accuracy, hard-case or lattice studies)")
+                     help="only the scene's pipeline (no accuracy, hard-case, lattice, hydrate, unsaturated or grid studies)")
     _common(rep, "report")
 
     run = sub.add_parser("run", help="run the pipeline of one scene and write results.json",

@@ -187,6 +187,25 @@ SKIN_FRACTION = 0.2
 
 
 @numba.njit(cache=True)
+def _dot(a, b):
+    """a . b without BLAS (multi-threaded BLAS dot/gemm spin-waits on a loaded machine: measured 4x CPU at N = 4000)."""
+    acc = 0.0
+    for t in range(a.shape[0]):
+        acc += a[t] * b[t]
+    return acc
+
+
+@numba.njit(cache=True)
+def _rows_times(x, m):
+    """x @ m for x (N, 3) and m (3, 3), without BLAS."""
+    out = np.empty_like(x)
+    for a in range(x.shape[0]):
+        for k in range(3):
+            out[a, k] = x[a, 0] * m[0, k] + x[a, 1] * m[1, k] + x[a, 2] * m[2, k]
+    return out
+
+
+@numba.njit(cache=True)
 def _max_force(forces, count, min_contacts):
     """max |f_i|^2 over grains with at least ``min_contacts`` contacts (-1 if none)."""
     best = -1.0
@@ -287,7 +306,7 @@ class _System:
     def move(self, dx: np.ndarray | None, de: np.ndarray | None):
         """Displace grains by dx [m] (N,3) in the current frame, then strain the cell by sum de_m B_m."""
         if dx is not None:
-            self.s = self.s + dx @ self.inv_cell
+            self.s = self.s + _rows_times(np.ascontiguousarray(dx), self.inv_cell)
         if de is not None and de.size:
             f = np.eye(3) + np.einsum("m,mab->ab", de, self.basis)
             self.cell = self.cell @ f.T
@@ -541,7 +560,7 @@ def _run(p, sysm: _System, fire: FireSpec, force_tol, pressure_tol, max_iteratio
             force[3 * n:] = sysm.cell_force(ev) / (L * f0)
         lam = 2.0 * max(float(ev.stiffness_sum.max()) if n else 0.0, ev.cell_stiffness / (L * L)) * dbar / f0
         dt_cap = min(fire.dt_max, 1.0 / np.sqrt(lam)) if lam > 0 else fire.dt_max
-        power = float(force @ v)
+        power = _dot(force, v)
         if power >= 0:
             n_pos += 1
             if n_pos > fire.n_min:
@@ -556,9 +575,9 @@ def _run(p, sysm: _System, fire: FireSpec, force_tol, pressure_tol, max_iteratio
             v[:] = 0.0
         dt = min(dt, dt_cap)
         v += dt * force
-        fnorm = np.linalg.norm(force)
+        fnorm = np.sqrt(_dot(force, force))
         if fnorm > 0:
-            v = (1.0 - alpha) * v + alpha * np.linalg.norm(v) * force / fnorm
+            v = (1.0 - alpha) * v + alpha * np.sqrt(_dot(v, v)) * force / fnorm
         step = dt * v
         biggest = float(np.abs(step).max())
         if biggest > max_step:  # cap the step AND the velocity (so a back-step is capped too)
@@ -624,16 +643,16 @@ def _lbfgs(sysm: _System, force_tol, pressure_tol, budget, L, record, it0, switc
         # two-loop recursion (circular memory), H0 = gamma I
         if count:
             last = (head - 1) % LBFGS_MEMORY
-            gamma = float(mem_s[last] @ mem_y[last]) / float(mem_y[last] @ mem_y[last])
+            gamma = _dot(mem_s[last], mem_y[last]) / _dot(mem_y[last], mem_y[last])
         else:
             gamma = cap / max(float(np.abs(g).max()), 1e-300)
         r = _two_loop(g, mem_s, mem_y, mem_rho, count, head, gamma)
         p = -r
-        slope = float(g @ p)
+        slope = _dot(g, p)
         if not slope < 0:  # not a descent direction: restart memory with steepest descent
             count = 0
             p = -g * (cap / max(float(np.abs(g).max()), 1e-300))
-            slope = float(g @ p)
+            slope = _dot(g, p)
         biggest = float(np.abs(p).max())
         if biggest > cap:
             p *= cap / biggest
@@ -659,8 +678,8 @@ def _lbfgs(sysm: _System, force_tol, pressure_tol, budget, L, record, it0, switc
         g_new = grad(ev_new)
         s_vec = step * p
         y_vec = g_new - g
-        sy = float(s_vec @ y_vec)
-        if sy > 1e-12 * float(y_vec @ y_vec) and sy > 0:
+        sy = _dot(s_vec, y_vec)
+        if sy > 1e-12 * _dot(y_vec, y_vec) and sy > 0:
             mem_s[head] = s_vec
             mem_y[head] = y_vec
             mem_rho[head] = 1.0 / sy

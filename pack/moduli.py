@@ -88,6 +88,8 @@ __all__ = [
 #: Newton force tolerance of the strain probe when none is given: max residual force / mean normal force.
 #: 1e-10 keeps the probe's stress error (~ tol * p) far below a 1e-7 strain times the modulus.
 DEFAULT_FORCE_TOL = 1e-10
+#: Times a failed continuation step of the fixed-network compression is retried with half the increment.
+MAX_CONTINUATION_HALVINGS = 6
 
 
 def isotropic_projection(stiffness) -> IsotropicAverageResult:
@@ -601,13 +603,23 @@ def fixed_network_scaling(state: PackState, volumetric_strains, tangential: bool
     current = state
     for e in strains:
         for sub in np.linspace(done, e, steps_per_stage + 1)[1:]:
-            if sub > 0:
-                res, _ = relax_fixed_cell(pn, (-sub / 3.0) * np.eye(3), force_tol=force_tol, max_iterations=100,
-                                          start=q)
+            # adaptive continuation: a Newton solve that fails from the previous solution is retried from
+            # there with the strain increment halved (up to MAX_CONTINUATION_HALVINGS times); the tolerance
+            # is never relaxed, and a step that still fails is reported through ``converged``.
+            target, halvings = sub, 0
+            while done < sub:
+                if target <= 0:
+                    done = target = sub
+                    break
+                res, _ = relax_fixed_cell(pn, (-target / 3.0) * np.eye(3), force_tol=force_tol,
+                                          max_iterations=100, start=q)
+                if not res.converged and halvings < MAX_CONTINUATION_HALVINGS:
+                    target, halvings = 0.5 * (done + target), halvings + 1
+                    continue
                 ok &= res.converged
                 q = res.displacements
                 current = res.state
-            done = sub
+                done, target, halvings = target, sub, 0
         c = fast_contacts(current)
         now = set(zip(c.i.tolist(), c.j.tolist()))
         changed += len(pairs0 - now)          # start contacts lost (new overlaps do not interact)

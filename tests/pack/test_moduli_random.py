@@ -84,9 +84,12 @@ def test_rattlers_are_reported(random_pack):
 
 
 def test_fixed_network_exponent_is_one_third(random_pack):
-    """One random network compressed ~1e5 -> 1.5e7 Pa without contact changes (local slopes settle at 1/3
-    once the compression dominates the initial overlaps; the fit starts after the first stage)."""
-    r = fixed_network_scaling(random_pack, [1e-3, 3e-3, 1e-2, 2e-2])
+    """One random network compressed ~1e5 -> 5.5e6 Pa without contact changes (local slopes settle at 1/3
+    once the compression dominates the initial overlaps; the fit starts after the first stage).
+
+    The path stops at 1 % volumetric strain: on this pack one start contact opens between 1 % and 2 %
+    (measured: contacts_changed = 1 at 2e-2), which would leave the fixed-network premise of the check."""
+    r = fixed_network_scaling(random_pack, [1e-3, 3e-3, 1e-2])
     assert r.contacts_changed == 0
     assert r.converged
     assert abs(r.bulk_exponent - 1 / 3) < EXPONENT_TOLERANCE

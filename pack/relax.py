@@ -29,6 +29,23 @@ D = diag|H|) and is accepted when |g|^2 decreases; otherwise mu grows. Rattler c
 modified-Newton factor 3/2 (their contacts close like delta^(3/2)). A Newton attempt that stalls
 returns to the first-order method with a 10x tighter hand-over threshold.
 
+Compression schedule (``schedule``). Near jamming a frictionless pack at fixed pressure creeps: the
+pressure is reached within a few thousand steps, then the solid fraction keeps rising by small
+rearrangements while the residual stays ~0.1-1 (measured, N = 1000 glass at 100 kPa from phi = 0.3:
+p within 1 % after 4000 L-BFGS steps, phi 0.629 -> 0.6366 over the next 46 000). At a higher pressure
+the same compaction takes far fewer steps (larger overlaps smooth the landscape). ``overshoot`` therefore
+relaxes first at p_hi = min(``OVERSHOOT_FACTOR`` p_t, ``OVERSHOOT_MAX_STRESS`` G_min) (G_min the
+smallest grain shear modulus: Hertz overlaps stay small), then at p_hi / ``OVERSHOOT_STEP``^k down to
+the target (the last step at most sqrt(OVERSHOOT_STEP) times further), intermediate stages only to
+``STAGE_FORCE_TOL``; before each stage the cell is expanded affinely by the strain that takes the mean
+overlap from its value at the previous pressure to that at the next (Hertz delta ~ p^(2/3),
+:func:`_affine_prestep`). This is a preparation protocol, not only a solver: the pack reached is a
+different (denser) jammed state than direct compression gives — the jamming density of frictionless
+spheres depends on the compression history (Chaudhuri, Berthier & Sastry 2010, Phys. Rev. Lett. 104,
+165701). Measured, N = 1000 at 100 kPa: direct phi 0.6366, Z 6.162, 51 964 iterations; overshoot
+1e7 -> 1e6 -> 1e5 Pa phi 0.6394, Z 6.174, 15 574 iterations. ``auto`` overshoots only from an
+unbalanced start, so relaxed starts (load–unload steps, re-relaxation after a strain) keep their history.
+
 Convergence (both required): residual = max |net force| over non-rattler grains / mean contact force
 <= force_tol, and pressure_residual = max(|p - p_t|, max_m |(sigma - sigma_t):B_m|) / p_t <=
 pressure_tol (p = tr(sigma)/3 from S4 eq. 22; B_m the free cell strain directions). Rattlers: iterative
@@ -49,6 +66,7 @@ import scipy.sparse.linalg as spla
 from emt import Grain
 from pack.forces import ForceEval, cell_basis, cell_gradient, contact_arrays, enthalpy_hessian, evaluate
 from pack.generate import as_grains
+from pack.linalg import SymmetricLU
 from pack.neighbours import build_neighbours, material_tables, needs_rebuild
 from pack.network import RATTLER_MIN_CONTACTS, rattlers
 from pack.state import PackState
@@ -142,6 +160,8 @@ class CompressResult:
     target_stress : ndarray, shape (3, 3)
         sigma_t [Pa].
     method : str
+    schedule : tuple of float
+        Stage pressures [Pa] of an overshoot schedule (empty for a direct run).
     """
 
     converged: bool
@@ -158,6 +178,7 @@ class CompressResult:
     history: CompressHistory = field(repr=False)
     target_stress: np.ndarray = field(repr=False)
     method: str = "fire+newton"
+    schedule: tuple[float, ...] = ()
 
 
 #: FIRE steps between history rows / full (rattler-aware) convergence checks.
@@ -169,6 +190,8 @@ NEWTON_SWITCH_FACTOR = 10.0
 #: Largest Newton system solved by sparse LU; larger ones use Jacobi-preconditioned MINRES (fill-in of
 #: the 3D contact network's LU grows fast: N = 1000 gives ~2e6 factor non-zeros).
 DIRECT_SOLVE_MAX_DOF = 15_000
+#: SuperLU diagonal pivot threshold of the Newton solve (the damped Hessian may be indefinite).
+NEWTON_PIVOT_THRESHOLD = 0.1
 #: Relative residual of the iterative Newton solve, and its iteration cap.
 ITERATIVE_RTOL = 1e-6
 ITERATIVE_MAXITER = 20_000
@@ -182,6 +205,16 @@ NEWTON_MAX_STEPS = 40
 LBFGS_MEMORY = 10
 #: Largest L-BFGS step of any reduced coordinate, as a fraction of the smallest radius.
 LBFGS_MAX_STEP = 0.1
+#: Compression schedule (module docstring): first stage at OVERSHOOT_FACTOR x the target, at most
+#: OVERSHOOT_MAX_STRESS x the smallest grain shear modulus; stages divide by OVERSHOOT_STEP.
+OVERSHOOT_FACTOR = 100.0
+OVERSHOOT_MAX_STRESS = 1e-3
+OVERSHOOT_STEP = 10.0
+#: ``schedule="auto"`` overshoots only from a start whose residual exceeds this (an unbalanced pack).
+OVERSHOOT_START_RESIDUAL = 1.0
+#: Intermediate stages stop at these tolerances (their state is only the next stage's start).
+STAGE_FORCE_TOL = 1e-3
+STAGE_PRESSURE_TOL = 1e-3
 #: Verlet skin as a fraction of the mean diameter.
 SKIN_FRACTION = 0.2
 
@@ -395,6 +428,7 @@ def compress(
     fire: FireSpec = FireSpec(),
     seed: int | None = None,
     time_limit: float | None = None,
+    schedule: str = "auto",
 ) -> CompressResult:
     """Relax a pack to a target pressure (frictionless) — see the module docstring for the algorithm.
 
@@ -433,6 +467,12 @@ def compress(
         Unused by the deterministic frictionless solver (recorded for the frictional protocol).
     time_limit : float or None
         Wall-time budget [s]; when exceeded the run stops with ``converged=False`` and says so.
+    schedule : {"auto", "direct", "overshoot"}
+        Frictionless pressure path (module docstring, "Compression schedule"). ``direct`` relaxes at
+        the target only; ``overshoot`` first compacts at a higher pressure and steps down to the
+        target; ``auto`` = ``overshoot`` for an isotropic target from an unbalanced start (residual
+        > ``OVERSHOOT_START_RESIDUAL``, e.g. a random loose pack) and ``direct`` otherwise (a relaxed
+        start, as in load–unload steps, keeps its history).
 
     Returns
     -------
@@ -463,12 +503,100 @@ def compress(
         method = "lbfgs+newton" if isotropic else "fire+newton"
     if method == "lbfgs+newton" and not isotropic:
         raise ValueError("method = 'lbfgs+newton' needs an isotropic target (H = U + pV); use 'fire+newton'")
+    if schedule not in ("auto", "direct", "overshoot"):
+        raise ValueError(f"schedule = {schedule!r} is not one of 'auto', 'direct', 'overshoot'")
+    if time_limit is not None and not (time_limit > 0):
+        raise ValueError(f"time_limit = {time_limit!r} is outside the allowed range (0, inf) [s]")
     t0 = time.perf_counter()
     dbar = float(2.0 * np.mean(p.radii))
     sysm = _System(p, mats, st, cell_dof, SKIN_FRACTION * dbar)
-    if time_limit is not None and not (time_limit > 0):
-        raise ValueError(f"time_limit = {time_limit!r} is outside the allowed range (0, inf) [s]")
-    return _run(p, sysm, fire, force_tol, pressure_tol, int(max_iterations), method, progress, t0, time_limit)
+    pressures = _schedule_pressures(sysm, mats, schedule, isotropic, cell_dof)
+    if len(pressures) == 1:
+        return _run(p, sysm, fire, force_tol, pressure_tol, int(max_iterations), method, progress, t0, time_limit)
+    return _run_schedule(p, sysm, pressures, mats, st, cell_dof, fire, force_tol, pressure_tol, int(max_iterations),
+                         method, progress, t0, time_limit)
+
+
+def _schedule_pressures(sysm: "_System", mats, schedule: str, isotropic: bool, cell_dof: str) -> list[float]:
+    """Stage pressures [Pa], ending with the target (module docstring, "Compression schedule")."""
+    p_t = sysm.p_t
+    if schedule == "direct" or not isotropic or cell_dof == "fixed":
+        if schedule == "overshoot" and not (isotropic and cell_dof != "fixed"):
+            raise ValueError("schedule = 'overshoot' needs an isotropic pressure target and a free cell")
+        return [p_t]
+    if schedule == "auto":
+        ev = sysm.evaluate()
+        if sysm.quick_residual(ev) <= OVERSHOOT_START_RESIDUAL:
+            return [p_t]
+    p_hi = min(OVERSHOOT_FACTOR * p_t, OVERSHOOT_MAX_STRESS * min(m.shear_modulus for m in mats))
+    if p_hi <= OVERSHOOT_STEP * p_t:
+        return [p_t]
+    stages = [p_hi]
+    while stages[-1] / OVERSHOOT_STEP > p_t * (1.0 + 1e-9):
+        stages.append(stages[-1] / OVERSHOOT_STEP)
+    stages[-1] = p_t if stages[-1] <= p_t * OVERSHOOT_STEP ** 0.5 else stages[-1]
+    if stages[-1] != p_t:
+        stages.append(p_t)
+    return stages
+
+
+def _affine_prestep(sysm: "_System", p_now: float, p_next: float) -> float:
+    """Isotropic cell strain that takes the mean overlap from its value at p_now to that at p_next.
+
+    Hertz: delta ~ f^(2/3) ~ p^(2/3) for a fixed network (Johnson 1985, eq. 4.23), and an affine strain
+    eps shortens every overlap by eps |d|; eps = (sum delta_c / sum |d_c|) (1 - (p_next/p_now)^(2/3)).
+    Returns the applied strain [-] (positive = expansion)."""
+    _i, _j, branch, overlap, _f, _idx = sysm.contacts()
+    if overlap.size == 0:
+        return 0.0
+    eps = float(overlap.sum() / np.sqrt((branch**2).sum(axis=1)).sum()) * (1.0 - (p_next / p_now) ** (2.0 / 3.0))
+    sysm.cell = sysm.cell * (1.0 + eps)
+    return eps
+
+
+def _run_schedule(p, sysm, pressures, mats, st, cell_dof, fire, force_tol, pressure_tol, max_iterations, method,
+                  progress, t0, time_limit):
+    """Relax at each stage pressure in turn (intermediate stages to ``STAGE_FORCE_TOL``), sharing the budgets."""
+    its = newton = rebuilds = 0
+    h_it, h_stage, h_res, h_pres, h_t = [], [], [], [], []
+    res = None
+    for k, pk in enumerate(pressures):
+        last = k == len(pressures) - 1
+        sysm.target = np.asarray(st, float) if last else np.eye(3) * pk
+        sysm.p_t = float(np.trace(sysm.target) / 3.0)
+        offset = its
+
+        def stage_progress(pr, offset=offset, pk=pk):
+            if progress is not None:
+                progress(CompressProgress(pr.iteration + offset, f"{pr.stage}@{pk:.3g}Pa", pr.residual, pr.pressure,
+                                          pr.pressure_residual, pr.solid_fraction, pr.wall_time))
+
+        tol_f = force_tol if last else max(force_tol, STAGE_FORCE_TOL)
+        tol_p = pressure_tol if last else max(pressure_tol, STAGE_PRESSURE_TOL)
+        res = _run(p, sysm, fire, tol_f, tol_p, max_iterations - its, method, stage_progress, t0, time_limit)
+        its += res.iterations
+        newton += res.newton_iterations
+        rebuilds += res.rebuilds
+        sysm.rebuilds = 0
+        h = res.history
+        h_it.append(h.iteration + offset); h_stage.extend(f"{s}@{pk:.3g}Pa" for s in h.stage)
+        h_res.append(h.residual); h_pres.append(h.pressure_residual); h_t.append(h.wall_time)
+        if last or not res.converged:
+            break
+        _affine_prestep(sysm, pk, pressures[k + 1])
+    path = " -> ".join(f"{x:.3g}" for x in pressures)
+    history = CompressHistory(np.concatenate(h_it), tuple(h_stage), np.concatenate(h_res), np.concatenate(h_pres),
+                              np.concatenate(h_t))
+    return CompressResult(
+        converged=bool(res.converged and last), pressure=res.pressure, solid_fraction=res.solid_fraction,
+        residual=res.residual, pressure_residual=res.pressure_residual if last else float(
+            abs(res.pressure - pressures[-1]) / pressures[-1]),
+        iterations=int(its), newton_iterations=int(newton), rebuilds=int(rebuilds),
+        wall_time=time.perf_counter() - t0, state=res.state,
+        message=f"schedule {path} Pa: {res.message}" if last else
+        f"schedule {path} Pa: stopped in the {pk:.3g} Pa stage (not converged): {res.message}",
+        history=history, target_stress=np.asarray(st, float).copy(), method=method, schedule=tuple(pressures),
+    )
 
 
 def _run(p, sysm: _System, fire: FireSpec, force_tol, pressure_tol, max_iterations, method, progress, t0,
@@ -701,12 +829,12 @@ def _lbfgs(sysm: _System, force_tol, pressure_tol, budget, L, record, it0, switc
     return k, ev, status
 
 def _linear_solve(a: sp.csc_matrix, g: np.ndarray) -> np.ndarray:
-    """Newton step -A^{-1} g: sparse LU (SuperLU, minimum-degree ordering on A^T + A) up to
+    """Newton step -A^{-1} g: sparse LU (SuperLU in METIS nested-dissection order, :mod:`pack.linalg`) up to
     ``DIRECT_SOLVE_MAX_DOF`` unknowns; above, MINRES (A symmetric, possibly indefinite) with a Jacobi
     preconditioner to relative residual ``ITERATIVE_RTOL`` (inexact Newton: Dembo, Eisenstat &
     Steihaug 1982, SIAM J. Numer. Anal. 19, 400)."""
     if a.shape[0] <= DIRECT_SOLVE_MAX_DOF:
-        return -spla.splu(a, permc_spec="MMD_AT_PLUS_A").solve(g)
+        return -SymmetricLU(a, pivot_threshold=NEWTON_PIVOT_THRESHOLD).solve(g)
     d = np.abs(a.diagonal())
     d[d == 0] = 1.0
     x, _info = spla.minres(a.tocsr(), -g, rtol=ITERATIVE_RTOL, M=sp.diags(1.0 / d), maxiter=ITERATIVE_MAXITER)

@@ -337,7 +337,9 @@ def moduli(state: PackState, method: str = "linear-response", tangential: bool =
     contacts : pack.state.Contacts or None
         Linear response only: the contacts to use (default: every touching pair of ``state``).
     solver : {"auto", "direct", "cg"}
-        Linear solver (pack.stiffness.LinearSolver): sparse LU up to DIRECT_SOLVER_MAX_DOFS dofs, CG above.
+        Linear solver: "auto" picks sparse LU (pack.linalg.SymmetricLU) up to
+        pack.stiffness.direct_solver_limit dofs (measured crossover, DIRECT_SOLVER_MAX_DOFS for the linear
+        response, NEWTON_DIRECT_MAX_DOFS for the probe's Newton steps) and block-Jacobi CG above.
 
     Returns
     -------

@@ -69,10 +69,10 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 from scipy.spatial import cKDTree
 
 from emt import contact
+from pack.linalg import SymmetricLU
 from pack.state import Contacts, PackState, contact_stiffness, pair_constants
 
 __all__ = [
@@ -88,6 +88,8 @@ __all__ = [
     "assemble_stiffness",
     "NonaffineSolution",
     "DIRECT_SOLVER_MAX_DOFS",
+    "NEWTON_DIRECT_MAX_DOFS",
+    "direct_solver_limit",
     "CG_TOLERANCE",
     "LinearSolver",
     "reduced_matrix",
@@ -370,9 +372,46 @@ def assemble_stiffness(n_grains: int, network: SpringNetwork, volume: float, rot
                            dofs_per_grain=dpg, volume=float(volume))
 
 
-#: Systems with at most this many dofs are solved by sparse LU (SuperLU); larger ones by block-Jacobi
-#: preconditioned CG. 3D periodic packs fill in badly under LU (cost ~ D^2), CG stays ~ D sqrt(kappa).
-DIRECT_SOLVER_MAX_DOFS = 4000
+#: Largest one-shot linear-response system (dofs, per dofs-per-grain 3 or 6) solved by sparse LU in
+#: nested-dissection order (pack.linalg.SymmetricLU); larger ones by block-Jacobi preconditioned CG.
+#: Set from the measured crossover of the two (six right-hand sides, frictionless glass packs at 1e5 Pa
+#: from pack.compress or 2x2x2 replicas of them, one core, OPENBLAS_NUM_THREADS=1, machine shared by
+#: two engineers; wall time of solve_nonaffine, LU factor non-zeros in brackets):
+#:
+#: ======  =======  ==============================  =============================
+#: grains  dofs     3 dof/grain: LU vs CG [s]       6 dof/grain: LU vs CG [s]
+#: ======  =======  ==============================  =============================
+#: 500     1.5k/3k  0.04 (3.4e5) vs 0.23 (747 it)   0.13 (1.3e6) vs 0.15 (149 it)
+#: 1000    3k/6k    0.10 (9.9e5) vs 0.54 (927 it)   0.56 (3.8e6) vs 0.34 (176 it)
+#: 2000    6k/12k   0.28 (2.7e6) vs 1.04 (1066 it)  1.94 (1.1e7) vs 0.58 (210 it)
+#: 4000    12k/24k  1.22 (7.3e6) vs 3.17 (1278 it)  9.04 (3.0e7) vs 2.34 (274 it)
+#: 16000   47k/94k  18.9 (5.5e7) vs 19.6 (1651 it)  (LU not run: > 1e8 factor non-zeros) vs CG
+#: ======  =======  ==============================  =============================
+#:
+#: Normal springs only (3 dof) give a nearly isostatic, ill-conditioned H (CG needs ~1000+ iterations),
+#: so LU wins up to ~47k dofs (factor memory then ~0.7 GB); tangential springs (6 dof) condition H well
+#: (~200 CG iterations) while the factor fills twice as fast, so CG wins above ~3k dofs.
+DIRECT_SOLVER_MAX_DOFS = {3: 48000, 6: 3000}
+
+#: The same limit for the Newton steps of the strain probe (:func:`relax_fixed_cell`), where one
+#: factorisation serves every Newton step of all twelve probes while convergence is fast (modified
+#: Newton), so LU pays off to larger systems than in the one-shot solve. Measured (12 probes at 1e-7,
+#: same conditions): 2000 grains with rotations (11.8k dofs) LU 3.0 s vs CG 4.3 s; 4000 grains
+#: (23.6k dofs) LU 12.4 s vs CG 11.5 s, so 6-dof systems switch to CG at 20k dofs. For 3 dof the
+#: one-shot crossover (LU faster already there) is kept.
+NEWTON_DIRECT_MAX_DOFS = {3: 48000, 6: 20000}
+
+
+def direct_solver_limit(dofs_per_grain: int, newton: bool = False) -> int:
+    """Largest system size [dofs] solved by sparse LU for ``dofs_per_grain`` 3 or 6 (see the tables above).
+
+    >>> direct_solver_limit(6), direct_solver_limit(3), direct_solver_limit(6, newton=True)
+    (3000, 48000, 20000)
+    """
+    table = NEWTON_DIRECT_MAX_DOFS if newton else DIRECT_SOLVER_MAX_DOFS
+    if dofs_per_grain not in table:
+        raise ValueError(f"dofs_per_grain = {dofs_per_grain!r}; allowed: 3, 6")
+    return int(table[dofs_per_grain])
 
 #: Relative residual ||H x - b|| / ||b|| at which CG stops. The moduli are a quadratic functional
 #: F^T x of the solution, whose error falls like the square of the energy-norm error, so 1e-10 leaves
@@ -394,7 +433,10 @@ class LinearSolver:
     dofs_per_grain : int
         Block size.
     method : {"auto", "direct", "cg"}
-        "auto": direct up to DIRECT_SOLVER_MAX_DOFS dofs, CG above.
+        "auto": direct up to ``direct_solver_limit(dofs_per_grain, newton=True)`` dofs (this solver's
+        factorisation is reused over Newton steps), CG above. Direct: :class:`pack.linalg.SymmetricLU`
+        (nested-dissection ordered sparse LU); an exactly singular matrix is shifted by 1e-12 x its mean
+        diagonal (reported in ``regularization``).
     tolerance : float
         CG relative residual [-].
     max_iterations : int
@@ -410,15 +452,15 @@ class LinearSolver:
         self.tolerance = tolerance
         self.max_iterations = max_iterations
         d = h.shape[0]
-        self.method = ("direct" if d <= DIRECT_SOLVER_MAX_DOFS else "cg") if method == "auto" else method
+        if method == "auto":
+            method = "direct" if d <= direct_solver_limit(int(dofs_per_grain), newton=True) else "cg"
+        self.method = method
         if self.method == "direct":
-            hc = self.h.tocsc()
-            opts = dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
             try:
-                self._lu = spla.splu(hc, **opts)
+                self._lu = SymmetricLU(self.h)
             except RuntimeError:
-                self.regularization = 1e-12 * float(np.mean(np.abs(hc.diagonal())))
-                self._lu = spla.splu((hc + self.regularization * sp.identity(d, format="csc")).tocsc(), **opts)
+                self.regularization = 1e-12 * float(np.mean(np.abs(self.h.diagonal())))
+                self._lu = SymmetricLU(self.h + self.regularization * sp.identity(d, format="csr"))
         else:
             _, g = np.unique(groups, return_inverse=True)
             self._g, self._pos, self._dpg = g, np.asarray(positions), int(dofs_per_grain)
@@ -545,7 +587,7 @@ ZERO_PIVOT_FACTOR = 100.0
 
 def solve_nonaffine(system: StiffnessSystem, kept_dofs: np.ndarray, tolerance: float = 1e-8,
                     solver: str = "auto") -> NonaffineSolution:
-    """Solve H x = F on the kept dofs (sparse LU for small systems, block-Jacobi PCG for large; six RHS).
+    """Solve H x = F on the kept dofs (sparse LU up to ``direct_solver_limit`` dofs, block-Jacobi PCG above; six RHS).
 
     Parameters
     ----------
@@ -556,7 +598,9 @@ def solve_nonaffine(system: StiffnessSystem, kept_dofs: np.ndarray, tolerance: f
     tolerance : float
         Relative residual ||H x - F|| / ||F|| below which the solve counts as converged [-].
     solver : {"auto", "direct", "cg"}
-        See :class:`LinearSolver`.
+        "auto": direct (:class:`pack.linalg.SymmetricLU`, nested-dissection ordered sparse LU) up to
+        ``direct_solver_limit(dofs_per_grain)`` dofs (``DIRECT_SOLVER_MAX_DOFS``, the measured crossover),
+        block-Jacobi PCG (:class:`LinearSolver`) above.
 
     Notes
     -----
@@ -590,14 +634,15 @@ def solve_nonaffine(system: StiffnessSystem, kept_dofs: np.ndarray, tolerance: f
     f = system.affine_forces[kept_dofs]
     dpg = system.dofs_per_grain
     d = h.shape[0]
-    method = ("direct" if d <= DIRECT_SOLVER_MAX_DOFS else "cg") if solver == "auto" else solver
+    if solver not in ("auto", "direct", "cg"):
+        raise ValueError(f"solver = {solver!r}; allowed: 'auto', 'direct', 'cg'")
+    method = ("direct" if d <= direct_solver_limit(dpg) else "cg") if solver == "auto" else solver
     zero_modes = 0
     if method == "direct":
-        hc = h.tocsc()
+        hc = h.tocsr()
         shift = NULLSPACE_SHIFT * float(np.mean(np.abs(hc.diagonal())))
-        opts = dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
-        lu = spla.splu((hc + shift * sp.identity(d, format="csc")).tocsc(), **opts)
-        zero_modes = int(np.sum(np.abs(lu.U.diagonal()) < ZERO_PIVOT_FACTOR * shift))
+        lu = SymmetricLU(hc + shift * sp.identity(d, format="csr"))
+        zero_modes = int(np.sum(np.abs(lu.pivots) < ZERO_PIVOT_FACTOR * shift))
         fn = np.linalg.norm(f, axis=0)
         fn_safe = np.where(fn > 0, fn, 1.0)
         x = np.zeros_like(f)

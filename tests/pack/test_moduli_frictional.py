@@ -62,8 +62,11 @@ def test_frictional_pack_zero_modes_are_reported(result):
 
 
 def test_frictional_pack_moduli_do_not_depend_on_the_shift(frictional_pack, result, monkeypatch):
-    # iterative refinement removes the shift s of H + s I: a 100x larger shift gives the same H^+ F
-    monkeypatch.setattr(stiffness, "NULLSPACE_SHIFT", LARGER_SHIFT)
+    # iterative refinement removes the shift s of H + s I: a 100x larger shift gives the same H^+ F.
+    # Patched in the namespace pack.moduli's solve_nonaffine reads (with --import-mode=importlib a doctest
+    # run of pack/stiffness.py earlier in the session can leave a second copy of the module in sys.modules)
+    from pack.moduli import solve_nonaffine
+    monkeypatch.setitem(solve_nonaffine.__globals__, "NULLSPACE_SHIFT", LARGER_SHIFT)
     other = moduli(frictional_pack, method="linear-response", tangential=True)
     assert other.converged
     assert other.removed.regularization > result.removed.regularization

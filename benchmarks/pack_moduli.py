@@ -3,7 +3,9 @@
 Packs: frictionless glass at 100 kPa from pack.compress (N = 1000 directly; N = 4000 and 16000 are
 2 x 2 x 2 periodic replicas of compressed 500- and 2000-grain packs — a replica of a relaxed periodic
 pack is itself relaxed, with the same p, phi, Z). Timing is wall time on a shared machine; nothing is
-asserted. Run: ``python benchmarks/pack_moduli.py``.
+asserted. Each row names the solver pack.stiffness chose ("direct": nested-dissection sparse LU, with
+its factor non-zeros; "cg": block-Jacobi PCG, with its iterations). OpenBLAS is held to one thread
+(threaded BLAS spin-waits on a loaded 2-core machine). Run: ``python benchmarks/pack_moduli.py``.
 """
 
 from __future__ import annotations
@@ -12,6 +14,8 @@ import json
 import os
 import sys
 import time
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np
 
@@ -51,12 +55,15 @@ def main() -> None:
         for rot in (False, True):
             m = moduli_fn(state, tangential=rot)
             rows.append(dict(grains=n, rotations=rot, dofs_per_grain=6 if rot else 3, origin=origin,
-                             wall_time_s=round(m.wall_time, 3), solver_iterations=m.iterations,
+                             dofs=int((n - m.removed.rattler_count) * (6 if rot else 3) - 3),
+                             wall_time_s=round(m.wall_time, 3), solver=m.solver, solver_iterations=m.iterations,
+                             factor_nonzeros=m.factor_nonzeros,
                              residual=m.residual, converged=m.converged, contacts=m.contacts,
                              rattlers=m.removed.rattler_count, bulk_pa=m.bulk, shear_pa=m.shear))
     print(json.dumps(dict(benchmark="pack_moduli linear response", pressure_pa=PRESSURE,
                           compress_wall_time_s={500: round(t500, 2), 1000: round(t1000, 2), 2000: round(t2000, 2)},
-                          cpu_count=os.cpu_count(), note="shared machine (~5 engineers on 2 cores)", rows=rows),
+                          cpu_count=os.cpu_count(), openblas_threads=os.environ.get("OPENBLAS_NUM_THREADS"),
+                          note="shared machine (2 engineers on 2 cores)", rows=rows),
                      indent=1))
 
 

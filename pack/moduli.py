@@ -28,6 +28,16 @@ Two methods, one contact model (pack.stiffness):
     ``friction`` the tangential springs slide at the Coulomb limit, so an amplitude sweep shows where
     the response stops being elastic.
 
+    ``network="fixed"`` holds the contact network of the start state (only its contacts interact): the
+    probe then measures the tangent (elastic) modulus of that network, the quantity the linear response
+    computes (S4 Sec. 5.2: springs, and so the network, fixed for the elastic modulus). With
+    ``network="free"`` pairs that close during the probe interact too, and the central difference is a
+    secant that includes contact making. In a near-isostatic frictionless pack one new contact (whose
+    force grows as delta^(3/2) from zero, so its secant stiffness over the probe exceeds its zero
+    tangent) changes the relaxed moduli measurably: the amplitude sweep (:func:`strain_sweep`, free
+    network) reports where contacts start to change. Both modes report per probe the contacts made
+    (with "fixed": overlapping but force-free, i.e. would have been made), lost and sliding.
+
 Rattlers (grains with fewer than 4 contacts without tangential springs, fewer than 2 with them;
 iterative removal) are removed together with their contacts, the translation of one load-bearing grain
 is pinned (rigid translations), and exactly floppy spins are pinned; all of it is reported in
@@ -158,7 +168,9 @@ class ProbeRecord:
     strain : float
         Signed amplitude [-] (engineering shear for 3..5).
     contacts_made, contacts_lost, sliding : int
-        Contact changes against the start state.
+        Contact changes against the start state: pairs overlapping at the end that were not in contact
+        at the start (with ``network="fixed"`` these carry no force — contacts that would have been
+        made), start contacts open at the end, contacts at the Coulomb cap.
     converged : bool
     residual : float
         Relative force residual [-].
@@ -210,6 +222,12 @@ class ModuliResult:
         Probe amplitude [-] (nan for linear response).
     wall_time : float
         [s].
+    solver : str
+        Linear response: "direct" (sparse LU) or "cg" (pack.stiffness.solve_nonaffine); "" for probes.
+    network : str
+        Strain probe: "free" or "fixed" contact network (module docstring); "" for linear response.
+    factor_nonzeros : int
+        Linear response on the direct path: non-zeros of the LU factors (memory ~12 bytes each); else 0.
     """
 
     stiffness: np.ndarray
@@ -228,6 +246,9 @@ class ModuliResult:
     iterations: int = 0
     strain: float = float("nan")
     wall_time: float = 0.0
+    solver: str = ""
+    factor_nonzeros: int = 0
+    network: str = ""
 
     @property
     def bulk(self) -> float:
@@ -307,7 +328,8 @@ def _check_common(method: str, strain: float) -> None:
 def moduli(state: PackState, method: str = "linear-response", tangential: bool = True,
            geometric_stiffness: bool = False, strain: float = 1e-7, force_tol: float = DEFAULT_FORCE_TOL,
            friction: float | None = None, max_iterations: int = 50, min_contacts: int | None = None,
-           fixed_contacts: bool = False, contacts: Contacts | None = None, solver: str = "auto") -> ModuliResult:
+           network: str = "free", contacts: Contacts | None = None, solver: str = "auto",
+           relax_reference: bool = True) -> ModuliResult:
     """Full 6x6 stiffness and isotropic moduli of a relaxed pack.
 
     Parameters
@@ -332,8 +354,16 @@ def moduli(state: PackState, method: str = "linear-response", tangential: bool =
         Newton iteration cap per probe.
     min_contacts : int or None
         Rattler threshold (default 4 without tangential springs, 2 with).
-    fixed_contacts : bool
-        Probe only: no contact may be made (only the start contacts interact).
+    network : {"free", "fixed"}
+        Probe only: "fixed" lets only the start contacts interact (tangent modulus of the start network,
+        the elastic modulus the linear response computes; contacts that would have been made are still
+        counted in the ProbeRecords); "free" lets pairs that close during the probe interact (secant
+        response including contact making). See the module docstring.
+    relax_reference : bool
+        Probe only: first re-relax the unstrained start state in the probe's own force model (to
+        ``force_tol``) and start every probe's Newton from it, so that the input's residual imbalance
+        (at most the preparation's force tolerance) is not relaxed inside each probe. Its convergence,
+        residual and Newton iterations count in the result's.
     contacts : pack.state.Contacts or None
         Linear response only: the contacts to use (default: every touching pair of ``state``).
     solver : {"auto", "direct", "cg"}
@@ -346,6 +376,8 @@ def moduli(state: PackState, method: str = "linear-response", tangential: bool =
     ModuliResult
     """
     _check_common(method, strain)
+    if network not in ("free", "fixed"):
+        raise ValueError(f"network = {network!r}; allowed: 'free', 'fixed'")
     t0 = time.perf_counter()
     if method == "strain-probe" and contacts is not None:
         raise ValueError("contacts is only accepted by method='linear-response'")
@@ -380,19 +412,28 @@ def moduli(state: PackState, method: str = "linear-response", tangential: bool =
                             affine_isotropic=isotropic_projection(affine), method=method, tangential=tangential,
                             geometric_stiffness=geometric_stiffness, removed=removed, pressure=pressure,
                             contacts=net.count, converged=sol.converged, residual=sol.residual, iterations=sol.iterations,
-                            wall_time=time.perf_counter() - t0)
+                            wall_time=time.perf_counter() - t0, solver=sol.solver,
+                            factor_nonzeros=sol.factor_nonzeros)
     # strain probe
     d_mean = 2.0 * float(np.mean(state.radii))
     margin = d_mean * (0.02 + 20.0 * strain)
-    pn = prepare_probe(state, tangential=tangential, margin=margin, min_contacts=mc, fixed_contacts=fixed_contacts)
+    pn = prepare_probe(state, tangential=tangential, margin=margin, min_contacts=mc, network=network)
     c = np.zeros((6, 6))
     records = []
     lu = None
+    q0 = None
+    ref_ok, ref_res, ref_its = True, 0.0, 0
+    if relax_reference:
+        ref, lu = relax_fixed_cell(pn, np.zeros((3, 3)), friction=friction, force_tol=force_tol,
+                                   max_iterations=max_iterations, solver=solver)
+        q0 = ref.displacements
+        ref_ok, ref_res, ref_its = ref.converged, ref.residual, ref.iterations
     for k in range(6):
         sig = []
         for sgn in (1.0, -1.0):
             res, lu = relax_fixed_cell(pn, sgn * strain * voigt_unit_strain(k), friction=friction,
-                                       force_tol=force_tol, max_iterations=max_iterations, lu=lu, solver=solver)
+                                       force_tol=force_tol, max_iterations=max_iterations, lu=lu, solver=solver,
+                                       start=q0)
             sig.append(tensor_to_voigt_stress(res.stress))
             records.append(ProbeRecord(component=k, strain=sgn * strain, contacts_made=res.contacts_made,
                                        contacts_lost=res.contacts_lost, sliding=res.sliding,
@@ -403,10 +444,10 @@ def moduli(state: PackState, method: str = "linear-response", tangential: bool =
     return ModuliResult(stiffness=c, affine=affine_e, isotropic=isotropic_projection(c),
                         affine_isotropic=isotropic_projection(affine_e), method=method, tangential=tangential,
                         geometric_stiffness=True, removed=removed, probes=tuple(records), pressure=pressure,
-                        contacts=net.count, converged=all(r.converged for r in records),
-                        residual=max(r.residual for r in records),
-                        iterations=sum(r.iterations for r in records), strain=strain,
-                        wall_time=time.perf_counter() - t0)
+                        contacts=net.count, converged=ref_ok and all(r.converged for r in records),
+                        residual=max([ref_res] + [r.residual for r in records]),
+                        iterations=ref_its + sum(r.iterations for r in records), strain=strain,
+                        wall_time=time.perf_counter() - t0, network=network)
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -460,12 +501,15 @@ class SweepResult:
         Coulomb coefficient used [-].
     wall_time : float
         [s].
+    network : str
+        Probe contact network, "free" or "fixed" (:func:`moduli`).
     """
 
     rows: tuple
     first_change: float
     friction: float | None
     wall_time: float
+    network: str = "free"
 
     @property
     def strains(self) -> np.ndarray:
@@ -482,7 +526,7 @@ class SweepResult:
 
 def strain_sweep(state: PackState, strains=(1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3), tangential: bool = True,
                  friction: float | None = None, force_tol: float = DEFAULT_FORCE_TOL,
-                 max_iterations: int = 100) -> SweepResult:
+                 max_iterations: int = 100, network: str = "free") -> SweepResult:
     """Strain probe at several amplitudes: flat where no contact changes, and where contacts start to change.
 
     Parameters
@@ -499,12 +543,14 @@ def strain_sweep(state: PackState, strains=(1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 
         Newton tolerance [-].
     max_iterations : int
         Newton cap per probe.
+    network : {"free", "fixed"}
+        Probe contact network (:func:`moduli`); "free" (default) shows where contacts start to change.
     """
     t0 = time.perf_counter()
     rows = []
     for a in sorted(float(x) for x in strains):
         m = moduli(state, method="strain-probe", tangential=tangential, strain=a, force_tol=force_tol,
-                   friction=friction, max_iterations=max_iterations)
+                   friction=friction, max_iterations=max_iterations, network=network)
         rows.append(SweepRow(strain=a, bulk=m.bulk, shear=m.shear,
                              contacts_made=sum(p.contacts_made for p in m.probes),
                              contacts_lost=sum(p.contacts_lost for p in m.probes),
@@ -512,7 +558,7 @@ def strain_sweep(state: PackState, strains=(1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 
                              wall_time=m.wall_time))
     changed = [r.strain for r in rows if r.contacts_changed]
     return SweepResult(rows=tuple(rows), first_change=changed[0] if changed else float("nan"), friction=friction,
-                       wall_time=time.perf_counter() - t0)
+                       wall_time=time.perf_counter() - t0, network=network)
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -582,7 +628,7 @@ def fixed_network_scaling(state: PackState, volumetric_strains, tangential: bool
 
     Notes
     -----
-    Only the pairs touching at the start interact (``fixed_contacts``); the no-slip springs keep the
+    Only the pairs touching at the start interact (``network="fixed"``); the no-slip springs keep the
     network from rearranging, so it is unchanged (``contacts_changed`` counts any start contact that
     opened anyway) and, the contacts being Hertzian, K and G follow p^(1/3) once the overlaps
     are dominated by the compression (S4 Sec. 5.2: "in the case of constant structure, G and K both vary
@@ -595,8 +641,8 @@ def fixed_network_scaling(state: PackState, volumetric_strains, tangential: bool
     d_mean = 2.0 * float(np.mean(state.radii))
     # one network for the whole path: only the start contacts interact, tangential springs (no slip)
     # accumulate from the start, Newton continues from the previous step's solution
-    pn = prepare_probe(state, tangential=True, margin=0.01 * d_mean, fixed_contacts=True)
-    pairs0 = set(zip(pn.i.tolist(), pn.j.tolist()))
+    pn = prepare_probe(state, tangential=True, margin=0.01 * d_mean, network="fixed")
+    pairs0 = set(zip(pn.i[pn.initial].tolist(), pn.j[pn.initial].tolist()))
     done, q = 0.0, None
     pressures, bulks, shears, zs = [], [], [], []
     ok = True
@@ -862,7 +908,7 @@ def moduli_accuracy_study(state: PackState, force_tols=(1e-4, 1e-6, 1e-8, 1e-10)
                                     stiffness_error=float(np.max(np.abs(m.stiffness - ref.stiffness)) / scale),
                                     newton_iterations=m.iterations, converged=m.converged, wall_time=m.wall_time))
     return AccuracyStudyResult(rows=tuple(rows), reference_wall_time=t1 - t0, network_wall_time=t2 - t1,
-                               reference_solver="direct" if ref.iterations == 1 else "cg", grains=state.n,
+                               reference_solver=ref.solver, grains=state.n,
                                tangential=tangential)
 
 

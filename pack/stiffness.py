@@ -40,12 +40,23 @@ The model, for the pairs that may touch during a probe:
 - normal: full nonlinear Hertz, f_n = 4/3 E* sqrt(R*) delta^(3/2) with the current overlap (emt.contact);
 - tangential (only on contacts present at the start of the probe, when ``tangential``): a linear
   Mindlin spring of the start stiffness k_t0 = 8 G* a_0 loaded by the tangential part of the relative
-  contact-point displacement accumulated since the start,
-  s = (l - l_0) - (a_i theta_i + a_j theta_j) x n, f_t = -k_t0 P s;
+  contact-point displacement accumulated since the start on top of the spring's stored elastic
+  displacement u_0 (``state.extra["tangential_springs"]`` of a frictional preparation,
+  pack.frictional.TangentialSprings; zero when the state has none),
+  s = u_0 + (l - l_0) - (a_i theta_i + a_j theta_j) x n, f_t = -k_t0 P s, so a frictionally prepared
+  pack starts in its own force balance;
 - with ``friction`` mu: Coulomb cap |f_t| <= mu f_n (the contact then counts as sliding); without it the
   springs never slide;
-- contacts made during the probe get the Hertz normal force only (no tangential spring); contacts lost
-  carry no force.
+- contact network (``network`` of :func:`prepare_probe`): "free" — pairs that come into contact during
+  the probe get the Hertz normal force (no tangential spring), so the probe measures the secant response
+  including contact making; "fixed" — only the pairs in contact at the start interact, the tangent
+  modulus of the start network, which is what the linear response computes (S4 Sec. 5.2: the probe of the
+  elastic modulus keeps the springs, and so the network, fixed). Pairs that overlap at the end without
+  having been in contact at the start are counted in both modes (``contacts_made``: with "fixed" they
+  carry no force — the contacts that would have been made);
+- contacts lost (a start contact whose overlap closes) carry no force in either mode: a Hertz contact
+  cannot pull, so no network can hold them; ``contacts_lost`` reports them, and a probe that loses a
+  contact has left the elastic regime of its network.
 
 Newton: the residual is the net force and torque on every free grain; the Jacobian is the stiffness
 matrix of pack.stiffness.assemble_stiffness at the current configuration with the geometric
@@ -548,6 +559,8 @@ class NonaffineSolution:
         Direct path: pivots of H + s I below ZERO_PIVOT_FACTOR * s, i.e. (near-)zero-energy modes left
         after rattler removal and spin pinning (rolling chains of frictional packs); 0 for CG (not
         measured).
+    factor_nonzeros : int
+        Direct path: non-zeros of the LU factors (memory ~12 bytes each); 0 for CG.
     """
 
     displacements: np.ndarray
@@ -559,6 +572,7 @@ class NonaffineSolution:
     spin_pins: int
     regularization: float
     zero_modes: int = 0
+    factor_nonzeros: int = 0
 
 
 def reduced_matrix(system: StiffnessSystem, kept_dofs: np.ndarray):
@@ -638,11 +652,13 @@ def solve_nonaffine(system: StiffnessSystem, kept_dofs: np.ndarray, tolerance: f
         raise ValueError(f"solver = {solver!r}; allowed: 'auto', 'direct', 'cg'")
     method = ("direct" if d <= direct_solver_limit(dpg) else "cg") if solver == "auto" else solver
     zero_modes = 0
+    factor_nnz = 0
     if method == "direct":
         hc = h.tocsr()
         shift = NULLSPACE_SHIFT * float(np.mean(np.abs(hc.diagonal())))
         lu = SymmetricLU(hc + shift * sp.identity(d, format="csr"))
         zero_modes = int(np.sum(np.abs(lu.pivots) < ZERO_PIVOT_FACTOR * shift))
+        factor_nnz = int(lu.nnz)
         fn = np.linalg.norm(f, axis=0)
         fn_safe = np.where(fn > 0, fn, 1.0)
         x = np.zeros_like(f)
@@ -669,7 +685,7 @@ def solve_nonaffine(system: StiffnessSystem, kept_dofs: np.ndarray, tolerance: f
     return NonaffineSolution(displacements=full, correction=0.5 * (corr + corr.T), residual=residual,
                              converged=bool(residual < tolerance and np.all(np.isfinite(x))), iterations=its,
                              solver=method, spin_pins=pins, regularization=regularization,
-                             zero_modes=zero_modes)
+                             zero_modes=zero_modes, factor_nonzeros=factor_nnz)
 
 
 def _pin_floppy_spins(h: sp.csc_matrix, kept_dofs: np.ndarray) -> tuple[sp.csc_matrix, int]:
@@ -758,18 +774,46 @@ class ProbeNetwork:
     e_star: np.ndarray
     r_star: np.ndarray
     k_t0: np.ndarray          # (M,) start tangential stiffness (0 where none) [N/m]
+    spring0: np.ndarray       # (M, 3) stored elastic tangential spring displacement u_0 at the start [m]
     removed: np.ndarray       # (N,) bool, rattlers held at their affine positions
     free_dofs: np.ndarray     # dofs solved for
     rotations: bool
     min_contacts: int
+    network: str = "free"     # "free": new contacts interact; "fixed": only ``initial`` pairs do
+
+    @property
+    def interacting(self) -> np.ndarray:
+        """(M,) bool: pairs allowed to carry force when they overlap (all, or the start contacts)."""
+        return self.initial if self.network == "fixed" else np.ones(self.i.size, bool)
+
+
+#: Contact-network modes of the strain probe (module docstring).
+PROBE_NETWORKS = ("free", "fixed")
 
 
 def prepare_probe(state: PackState, tangential: bool, margin: float, min_contacts: int | None = None,
-                  fixed_contacts: bool = False) -> ProbeNetwork:
+                  network: str = "free") -> ProbeNetwork:
     """Candidate pairs, start springs, rattlers and free dofs for probes of ``state``.
 
-    ``fixed_contacts`` keeps only the pairs in contact at the start (no contact can be made).
+    Parameters
+    ----------
+    state : PackState
+        Relaxed start pack.
+    tangential : bool
+        Mindlin tangential springs on the start contacts and grain rotations (6 dof per grain).
+    margin : float
+        Pairs with a start surface gap below this are candidates [m], >= 0.
+    min_contacts : int or None
+        Rattler threshold (default 2 with tangential springs, 4 without).
+    network : {"free", "fixed"}
+        "free": candidates that come into contact interact (Hertz normal force); "fixed": only the start
+        contacts interact, the others are still followed so that the contacts that would have been made
+        are counted (module docstring).
     """
+    if network not in PROBE_NETWORKS:
+        raise ValueError(f"network = {network!r}; allowed: 'free', 'fixed'")
+    if not margin >= 0:
+        raise ValueError(f"margin = {margin!r} is outside the allowed range [0, inf)")
     i, j, shift = candidate_pairs(state, margin)
     cell = np.asarray(state.cell, dtype=float)
     frac = np.asarray(state.positions, dtype=float) @ np.linalg.inv(cell)
@@ -780,8 +824,6 @@ def prepare_probe(state: PackState, tangential: bool, margin: float, min_contact
     mc = (2 if tangential else 4) if min_contacts is None else min_contacts
     rattler, keep_c = find_rattlers(state.n, i[initial], j[initial], mc)
     keep = ~(rattler[i] | rattler[j])
-    if fixed_contacts:
-        keep &= initial
     i, j, shift, l0, initial, delta0 = i[keep], j[keep], shift[keep], l0[keep], initial[keep], delta0[keep]
     e_star, g_star, r_star = pair_constants(state, i, j)
     k_t0 = np.where(initial, contact.mindlin_stiffness(delta0, g_star, r_star), 0.0) if tangential else np.zeros(i.size)
@@ -791,17 +833,26 @@ def prepare_probe(state: PackState, tangential: bool, margin: float, min_contact
         raise ValueError("every grain is a rattler: the pack has no load-bearing network")
     dofs = (active[:, None] * dpg + np.arange(dpg)).ravel()
     dofs = dofs[3:]   # pin the translation of the first load-bearing grain (rigid translations)
-    return ProbeNetwork(state=state, frac=frac, i=i, j=j, shift=shift, branch0=l0, initial=initial,
+    spring0 = np.zeros((i.size, 3))
+    stored = state.extra.get("tangential_springs") if tangential else None
+    if stored is not None and getattr(stored, "count", 0):
+        key = {(int(a), int(b)): k for k, (a, b) in enumerate(zip(np.asarray(stored.i), np.asarray(stored.j)))}
+        disp = np.asarray(stored.displacement, dtype=float)
+        for k in np.nonzero(initial)[0]:
+            m = key.get((int(i[k]), int(j[k])))
+            if m is not None:
+                spring0[k] = disp[m]
+    return ProbeNetwork(state=state, frac=frac, i=i, j=j, shift=shift, branch0=l0, initial=initial, spring0=spring0,
                         e_star=np.asarray(e_star, float) * np.ones(i.size), r_star=np.asarray(r_star, float),
                         k_t0=np.asarray(k_t0, float), removed=rattler, free_dofs=dofs, rotations=tangential,
-                        min_contacts=mc)
+                        min_contacts=mc, network=network)
 
 
 @dataclass(frozen=True)
 class _Eval:
     gen_force: np.ndarray     # (N*dpg,)
     stress: np.ndarray        # (3, 3) tension positive [Pa]
-    touching: np.ndarray      # (M,) bool
+    touching: np.ndarray      # (M,) bool, overlapping (whether or not the pair may interact)
     sliding: np.ndarray       # (M,) bool
     network: SpringNetwork   # linearised springs of the touching pairs (for the Jacobian)
     force_scale: float
@@ -814,7 +865,8 @@ def _evaluate(pn: ProbeNetwork, cell: np.ndarray, u: np.ndarray, theta: np.ndarr
     l = (pn.frac[j] - pn.frac[i] + pn.shift) @ cell + u[j] - u[i]
     dist = np.linalg.norm(l, axis=1)
     delta = r[i] + r[j] - dist
-    touch = delta > 0
+    overlapping = delta > 0
+    touch = overlapping & pn.interacting
     n = l / dist[:, None]
     f_n = np.where(touch, contact.hertz_force(delta, pn.e_star, pn.r_star), 0.0)
     k_n = np.where(touch, contact.hertz_stiffness(delta, pn.e_star, pn.r_star), 0.0)
@@ -825,7 +877,7 @@ def _evaluate(pn: ProbeNetwork, cell: np.ndarray, u: np.ndarray, theta: np.ndarr
     if pn.rotations:
         spring = touch & (pn.k_t0 > 0)
         rot = a_i[:, None] * theta[i] + a_j[:, None] * theta[j]
-        s = (l - pn.branch0) - np.cross(rot, n)
+        s = pn.spring0 + (l - pn.branch0) - np.cross(rot, n)
         s_t = s - np.sum(s * n, axis=1)[:, None] * n
         f_t = -pn.k_t0[:, None] * s_t
         k_t = np.where(spring, pn.k_t0, 0.0)
@@ -853,7 +905,7 @@ def _evaluate(pn: ProbeNetwork, cell: np.ndarray, u: np.ndarray, theta: np.ndarr
     net = SpringNetwork(i=i[t], j=j[t], branch=l[t], normal=n[t], lever_i=a_i[t], lever_j=a_j[t],
                          normal_force=f_n[t], k_n=k_n[t], k_t=k_t[t])
     scale = float(np.mean(f_n[t])) if t.any() else 1.0
-    return _Eval(gen_force=gf.ravel(), stress=stress, touching=touch, sliding=sliding, network=net,
+    return _Eval(gen_force=gf.ravel(), stress=stress, touching=overlapping, sliding=sliding, network=net,
                  force_scale=scale)
 
 
@@ -892,8 +944,9 @@ class FixedCellRelaxResult:
     linear_iterations : int
         CG iterations summed over Newton steps (1 per step for LU).
     contacts_made, contacts_lost, sliding : int
-        Pairs touching now but not at the start; touching at the start but not now; sliding (|f_t| at
-        the Coulomb cap).
+        Pairs overlapping now but not at the start (with ``network="fixed"`` they carry no force: the
+        contacts that would have been made); touching at the start but not now; sliding (|f_t| at the
+        Coulomb cap).
     wall_time : float
         [s].
     """

@@ -22,6 +22,11 @@ ROUND_OFF = 1e-11
 PROBE_AGREEMENT = 1e-4
 #: Fixed-network exponent within 0.01 of 1/3 (brief).
 EXPONENT_TOLERANCE = 0.01
+#: Probe amplitude at which the CI pack's free-network probes make contacts (measured on the 500-grain
+#: pack: 1 contact made in 2 of the 12 probes at 1e-5, none at 1e-6 and below).
+CONTACT_MAKING_STRAIN = 1e-5
+#: Newton cap for the contact-changing probes (CI time; convergence there is not what is checked).
+CONTACT_MAKING_MAX_ITERATIONS = 30
 
 
 def prepared(n, pressure=PRESSURE, seed=SEED):
@@ -68,11 +73,38 @@ def test_probe_matches_linear_response(random_pack, tangential):
 @pytest.mark.slow
 @pytest.mark.parametrize("tangential", [True, False])
 def test_probe_matches_linear_response_2000_grains(tangential):
+    """The elastic (fixed-network) probe: the tangent modulus of the pack's own contact network, the
+    quantity the linear response computes (S4 Sec. 5.2; pack.moduli docstring)."""
     s = prepared(N_SLOW)
     lr = moduli(s, tangential=tangential, geometric_stiffness=True)
-    pr = moduli(s, method="strain-probe", tangential=tangential, strain=1e-7)
+    pr = moduli(s, method="strain-probe", tangential=tangential, strain=1e-7, network="fixed")
     assert pr.converged and lr.converged
     assert rel(pr.stiffness, lr.stiffness) < PROBE_AGREEMENT
+
+
+def test_free_network_probe_makes_contacts(random_pack):
+    # the secant probe: pairs that close during the probe interact (where the sweep sees contacts change)
+    pr = moduli(random_pack, method="strain-probe", tangential=False, strain=CONTACT_MAKING_STRAIN,
+                max_iterations=CONTACT_MAKING_MAX_ITERATIONS)
+    assert pr.network == "free"
+    assert sum(p.contacts_made for p in pr.probes) > 0
+
+
+def test_fixed_network_probe_counts_but_suppresses_new_contacts(random_pack):
+    free = moduli(random_pack, method="strain-probe", tangential=False, strain=CONTACT_MAKING_STRAIN,
+                  max_iterations=CONTACT_MAKING_MAX_ITERATIONS)
+    fixed = moduli(random_pack, method="strain-probe", tangential=False, strain=CONTACT_MAKING_STRAIN,
+                   max_iterations=CONTACT_MAKING_MAX_ITERATIONS, network="fixed")
+    assert fixed.network == "fixed"
+    # the contacts that would have been made are reported ...
+    assert sum(p.contacts_made for p in fixed.probes) > 0
+    # ... but carry no force, so the measured stiffness is not the free network's
+    assert not np.array_equal(fixed.stiffness, free.stiffness)
+
+
+def test_bad_network_raises(random_pack):
+    with pytest.raises(ValueError, match="network"):
+        moduli(random_pack, method="strain-probe", network="frozen")
 
 
 def test_rattlers_are_reported(random_pack):

@@ -1,12 +1,13 @@
 """Benchmark: frictionless relaxation of glass beads (d = 0.9-1.1 mm uniform) to 100 kPa, random start.
 
 Prints JSON: for each N the iterations, Newton steps, rebuilds, wall time [s], final residual and
-whether it converged, the fitted growth exponent of wall time with N, and a method comparison at the
-smallest N (which method reaches force_tol first). Never passes/fails on time. The machine it runs on
+whether it converged, the compression schedule (stage pressures), the fitted growth exponent of wall
+time with N (over converged runs), and a method comparison at ``--compare-n`` (which method, and which
+schedule, reaches force_tol first). Never passes/fails on time. The machine it runs on
 may be shared: ``wall_time_s`` is wall-clock, ``cpu_time_s`` the process CPU time (less sensitive to
 other load). One JSON line per finished run goes to stderr as progress.
 
-    python benchmarks/pack_relax.py [--sizes 1000 4000 16000] [--compare-n 1000] [--no-compare]
+    python benchmarks/pack_relax.py [--sizes 1000 4000 16000] [--compare-n 1000] [--no-compare] [--schedule auto]
 """
 
 from __future__ import annotations
@@ -27,11 +28,11 @@ FORCE_TOL = 1e-8
 SEED = 1
 
 
-def run(n: int, method: str, max_iterations: int, time_limit: float | None = None) -> dict:
+def run(n: int, method: str, max_iterations: int, time_limit: float | None = None, schedule: str = "auto") -> dict:
     p = pack.random_pack(n=n, diameters=(0.9e-3, 1.1e-3), distribution="uniform", seed=SEED)
     cpu0 = time.process_time()
     r = pack.compress(p, grains=emt.GLASS, pressure=PRESSURE, force_tol=FORCE_TOL, method=method,
-                      max_iterations=max_iterations, time_limit=time_limit)
+                      max_iterations=max_iterations, time_limit=time_limit, schedule=schedule)
     cpu = time.process_time() - cpu0
     net = pack.contact_network(r.state)
     row = {
@@ -39,7 +40,7 @@ def run(n: int, method: str, max_iterations: int, time_limit: float | None = Non
         "newton_iterations": r.newton_iterations, "rebuilds": r.rebuilds, "wall_time_s": round(r.wall_time, 3),
         "residual": r.residual, "pressure_residual": r.pressure_residual, "solid_fraction": r.solid_fraction,
         "coordination": net.coordination, "rattler_fraction": net.rattler_fraction, "message": r.message,
-        "cpu_time_s": round(cpu, 3),
+        "cpu_time_s": round(cpu, 3), "schedule_pa": list(r.schedule),
     }
     print(json.dumps(row), file=sys.stderr, flush=True)  # progress: one line per finished run
     return row
@@ -54,16 +55,18 @@ def main() -> None:
     ap.add_argument("--max-iterations", type=int, default=400_000)
     ap.add_argument("--time-limit", type=float, default=None, help="wall-time budget per run [s]")
     ap.add_argument("--compare-time-limit", type=float, default=None, help="budget per comparison run [s]")
+    ap.add_argument("--schedule", default="auto", help="pack.compress schedule for the size runs")
     args = ap.parse_args()
     # compile the numba kernels outside the timings
     pack.compress(pack.random_pack(n=32, seed=SEED), grains=emt.GLASS, pressure=PRESSURE, max_iterations=200)
     t0 = time.perf_counter()
-    rows = [run(n, args.method, args.max_iterations, args.time_limit) for n in args.sizes]
-    ns = np.array([r["n"] for r in rows], float)
-    ts = np.array([r["wall_time_s"] for r in rows], float)
-    cs = np.array([r["cpu_time_s"] for r in rows], float)
-    exponent = float(np.polyfit(np.log(ns), np.log(ts), 1)[0]) if len(rows) > 1 else None
-    cpu_exponent = float(np.polyfit(np.log(ns), np.log(cs), 1)[0]) if len(rows) > 1 else None
+    rows = [run(n, args.method, args.max_iterations, args.time_limit, args.schedule) for n in args.sizes]
+    done = [r for r in rows if r["converged"]]  # a stopped run's time is a lower bound, not a point
+    ns = np.array([r["n"] for r in done], float)
+    ts = np.array([r["wall_time_s"] for r in done], float)
+    cs = np.array([r["cpu_time_s"] for r in done], float)
+    exponent = float(np.polyfit(np.log(ns), np.log(ts), 1)[0]) if len(done) > 1 else None
+    cpu_exponent = float(np.polyfit(np.log(ns), np.log(cs), 1)[0]) if len(done) > 1 else None
     out = {
         "benchmark": "pack_relax", "grains": "glass (G = 29 GPa, nu = 0.2)", "diameters_m": [0.9e-3, 1.1e-3],
         "pressure_pa": PRESSURE, "force_tol": FORCE_TOL, "seed": SEED, "runs": rows,
@@ -71,7 +74,9 @@ def main() -> None:
     }
     if not args.no_compare:
         out["method_comparison"] = [run(args.compare_n, m, args.max_iterations, args.compare_time_limit)
-                                    for m in ("lbfgs+newton", "fire+newton", "fire")]
+                                    for m in ("lbfgs+newton", "lbfgs+hessian", "fire+newton", "fire")]
+        out["schedule_comparison"] = [run(args.compare_n, "auto", args.max_iterations, args.compare_time_limit, s)
+                                      for s in ("overshoot", "direct")]
     out["total_wall_time_s"] = round(time.perf_counter() - t0, 1)
     print(json.dumps(out, indent=1))
 

@@ -256,8 +256,10 @@ def cell_gradient(virial: np.ndarray, volume: float, target_stress: np.ndarray, 
 
 
 @numba.njit(cache=True)
-def _hessian(s, cell, pi, pj, shift, e_star, r_star, radii, dof, basis, rows, cols, vals, pc, cc):
-    """Fill COO triplets of the position block, pc (n_dof, n_cell) coupling and cc (n_cell, n_cell)."""
+def _hessian(s, cell, pi, pj, shift, e_star, r_star, radii, dof, basis, rows, cols, vals, pc, cc, gauss_newton):
+    """Fill COO triplets of the position block, pc (n_dof, n_cell) coupling and cc (n_cell, n_cell).
+
+    ``gauss_newton``: keep only the overlap-stretch terms k J^T J (drop f/|d| and the B_m g coupling)."""
     ncell = basis.shape[0]
     nnz = 0
     K = np.empty((3, 3))
@@ -281,7 +283,8 @@ def _hessian(s, cell, pi, pj, shift, e_star, r_star, radii, dof, basis, rows, co
             n[0], n[1], n[2] = 1.0, 0.0, 0.0
         f = _hertz_force(delta, e_star[c], r_star[c])
         k = _hertz_stiffness(delta, e_star[c], r_star[c])
-        t = f / r if r > 1e-12 * rsum else 0.0
+        t = f / r if (r > 1e-12 * rsum and not gauss_newton) else 0.0
+        fg = 0.0 if gauss_newton else f
         for p in range(3):
             for q in range(3):
                 K[p, q] = (k + t) * n[p] * n[q] - (t if p == q else 0.0)
@@ -310,7 +313,7 @@ def _hessian(s, cell, pi, pj, shift, e_star, r_star, radii, dof, basis, rows, co
                 # B_m g + K B_m d with g = -f n
                 acc = 0.0
                 for q in range(3):
-                    acc += -basis[m, p, q] * f * n[q] + K[p, q] * bd[m, q]
+                    acc += -basis[m, p, q] * fg * n[q] + K[p, q] * bd[m, q]
                 if db >= 0:
                     pc[db + p, m] += acc
                 if da >= 0:
@@ -332,8 +335,14 @@ def enthalpy_hessian(
     free: np.ndarray,
     basis: np.ndarray,
     target_stress: np.ndarray,
+    gauss_newton: bool = False,
 ) -> tuple[sp.csr_matrix, np.ndarray]:
     """Sparse Hessian of the enthalpy in (free grain positions, cell strains) at F = I.
+
+    ``gauss_newton=True`` returns instead the positive semi-definite Gauss–Newton part sum_c k_c J_c^T J_c,
+    J_c the gradient of contact c's overlap in (positions, strains) — the Hessian without the terms in
+    the contact forces f_c (f/|d| (I - n n^T), B_m g_c) and without the pV term (Nocedal & Wright 2006,
+    Sec. 10.3); a preconditioner that stays definite far from equilibrium.
 
     Parameters
     ----------
@@ -363,7 +372,7 @@ def enthalpy_hessian(
     pc = np.zeros((3 * nfree, ncell))
     cc = np.zeros((ncell, ncell))
     nnz = _hessian(s, np.ascontiguousarray(cell), nl.i, nl.j, nl.shift, nl.e_star, nl.r_star, radii, dof,
-                   np.ascontiguousarray(basis), rows, cols, vals, pc, cc)
+                   np.ascontiguousarray(basis), rows, cols, vals, pc, cc, bool(gauss_newton))
     ndof = 3 * nfree + ncell
     hpp = sp.coo_matrix((vals[:nnz], (rows[:nnz], cols[:nnz])), shape=(3 * nfree, 3 * nfree)).tocsr()
     if ncell == 0:
@@ -374,7 +383,8 @@ def enthalpy_hessian(
     sb = np.einsum("ab,mab->m", st, basis)
     bb = np.einsum("map,npb,ab->mn", basis, basis, st)
     ext = volume * (np.outer(sb, tr) - bb)
-    cc = cc + 0.5 * (ext + ext.T)
+    if not gauss_newton:
+        cc = cc + 0.5 * (ext + ext.T)
     h = sp.bmat([[hpp, sp.csr_matrix(pc)], [sp.csr_matrix(pc.T), sp.csr_matrix(cc)]], format="csr")
     assert h.shape == (ndof, ndof)
     return h, dof

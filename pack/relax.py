@@ -8,7 +8,14 @@ on the sparse enthalpy Hessian. ``method``:
 - ``"lbfgs+newton"`` (``"auto"`` for isotropic targets): L-BFGS on H (Nocedal & Wright 2006, Alg. 7.4,
   memory ``LBFGS_MEMORY``, Armijo backtracking) until the residual is below ``NEWTON_SWITCH``, then Newton.
 - ``"fire+newton"`` (``"auto"`` for an anisotropic ``target_stress``, which has no enthalpy): FIRE, then Newton.
+- ``"lbfgs+hessian"``: L-BFGS whose initial inverse Hessian H0 becomes, below ``PRECOND_SWITCH``, the
+  factorised sparse Gauss–Newton Hessian of the enthalpy (:class:`_HessianPreconditioner`, refreshed
+  every ``PRECOND_REFRESH`` steps) — a quasi-Newton finish that reuses one factorisation for many steps.
 - ``"fire"``: FIRE only.
+
+Line search (L-BFGS): Armijo backtracking on H; when the change of H is below its round-off
+(``LINE_SEARCH_NOISE`` times U + pV), the step is judged by the approximate Wolfe condition on the
+directional derivative instead (Hager & Zhang 2005), so the search does not stall near convergence.
 
 Reduced units (all first-order stages): length = mean diameter d, force f0 = p d^2, unit mass per
 degree of freedom. The cell strain e enters as a coordinate q = e L with L = sqrt(N) d / 2, so a unit
@@ -181,6 +188,8 @@ class CompressResult:
     schedule: tuple[float, ...] = ()
 
 
+#: Accepted ``method`` names.
+METHODS = ("auto", "fire", "fire+newton", "lbfgs+newton", "lbfgs+hessian")
 #: FIRE steps between history rows / full (rattler-aware) convergence checks.
 HISTORY_EVERY = 50
 #: FIRE hands over to Newton below this residual (and 10x this pressure residual) ...
@@ -201,8 +210,17 @@ NEWTON_PATIENCE = 6
 RATTLER_STEP_FACTOR = 1.5
 #: Newton steps per attempt.
 NEWTON_MAX_STEPS = 40
+#: Relative round-off of the enthalpy sum U + pV below which the line search judges a step by the
+#: directional derivative (sums of ~1e4 terms carry ~1e-14 relative error; 1e-12 leaves a margin).
+LINE_SEARCH_NOISE = 1e-12
 #: L-BFGS memory (pairs).
 LBFGS_MEMORY = 10
+#: L-BFGS switches to the Hessian preconditioner (:class:`_HessianPreconditioner`) below this quick
+#: residual (0: never), refactorises it every PRECOND_REFRESH steps, with shift mu = PRECOND_SHIFT.
+PRECOND_SWITCH = 1e-1
+PRECOND_REFRESH = 50
+PRECOND_SHIFT = 1e-6
+PRECOND_GAUSS_NEWTON = True
 #: Largest L-BFGS step of any reduced coordinate, as a fraction of the smallest radius.
 LBFGS_MAX_STEP = 0.1
 #: Compression schedule (module docstring): first stage at OVERSHOOT_FACTOR x the target, at most
@@ -213,8 +231,8 @@ OVERSHOOT_STEP = 10.0
 #: ``schedule="auto"`` overshoots only from a start whose residual exceeds this (an unbalanced pack).
 OVERSHOOT_START_RESIDUAL = 1.0
 #: Intermediate stages stop at these tolerances (their state is only the next stage's start).
-STAGE_FORCE_TOL = 1e-3
-STAGE_PRESSURE_TOL = 1e-3
+STAGE_FORCE_TOL = 1e-1
+STAGE_PRESSURE_TOL = 1e-2
 #: Verlet skin as a fraction of the mean diameter.
 SKIN_FRACTION = 0.2
 
@@ -252,7 +270,16 @@ def _max_force(forces, count, min_contacts):
 
 @numba.njit(cache=True)
 def _two_loop(g, mem_s, mem_y, mem_rho, count, head, gamma):
-    """L-BFGS two-loop recursion (Nocedal & Wright Alg. 7.4) over a circular memory; returns H g."""
+    """L-BFGS two-loop recursion (Nocedal & Wright Alg. 7.4) over a circular memory; returns H g (H0 = gamma I)."""
+    q, alphas = _two_loop_first(g, mem_s, mem_y, mem_rho, count, head)
+    for t in range(q.shape[0]):
+        q[t] *= gamma
+    return _two_loop_second(q, alphas, mem_s, mem_y, mem_rho, count, head)
+
+
+@numba.njit(cache=True)
+def _two_loop_first(g, mem_s, mem_y, mem_rho, count, head):
+    """First loop of Alg. 7.4 (newest pair first); returns (q, alphas)."""
     m = mem_s.shape[0]
     q = g.copy()
     alphas = np.zeros(m)
@@ -265,8 +292,13 @@ def _two_loop(g, mem_s, mem_y, mem_rho, count, head, gamma):
         alphas[idx] = a
         for t in range(q.shape[0]):
             q[t] -= a * mem_y[idx, t]
-    for t in range(q.shape[0]):
-        q[t] *= gamma
+    return q, alphas
+
+
+@numba.njit(cache=True)
+def _two_loop_second(q, alphas, mem_s, mem_y, mem_rho, count, head):
+    """Second loop of Alg. 7.4 (oldest pair first) on r = H0 q; returns H g."""
+    m = mem_s.shape[0]
     for k in range(count - 1, -1, -1):
         idx = (head - 1 - k) % m
         b = 0.0
@@ -493,16 +525,16 @@ def compress(
         )
     if protocol != "frictionless":
         raise ValueError(f"protocol = {protocol!r} is not one of 'frictionless', 'frictional'")
-    if method not in ("auto", "fire", "fire+newton", "lbfgs+newton"):
-        raise ValueError(f"method = {method!r} is not one of 'auto', 'fire', 'fire+newton', 'lbfgs+newton'")
+    if method not in METHODS:
+        raise ValueError(f"method = {method!r} is not one of {', '.join(repr(m) for m in METHODS)}")
     if tangential:
         raise ValueError("tangential = True needs protocol='frictional' (frictionless packs carry 3 dof per grain)")
     cell_basis(cell_dof)  # validates the name
     isotropic = bool(np.allclose(st, st[0, 0] * np.eye(3)))
     if method == "auto":
         method = "lbfgs+newton" if isotropic else "fire+newton"
-    if method == "lbfgs+newton" and not isotropic:
-        raise ValueError("method = 'lbfgs+newton' needs an isotropic target (H = U + pV); use 'fire+newton'")
+    if method.startswith("lbfgs") and not isotropic:
+        raise ValueError(f"method = {method!r} needs an isotropic target (H = U + pV); use 'fire+newton'")
     if schedule not in ("auto", "direct", "overshoot"):
         raise ValueError(f"schedule = {schedule!r} is not one of 'auto', 'direct', 'overshoot'")
     if time_limit is not None and not (time_limit > 0):
@@ -602,7 +634,8 @@ def _run_schedule(p, sysm, pressures, mats, st, cell_dof, fire, force_tol, press
 def _run(p, sysm: _System, fire: FireSpec, force_tol, pressure_tol, max_iterations, method, progress, t0,
          time_limit=None):
     use_newton = method in ("fire+newton", "lbfgs+newton")
-    use_lbfgs = method == "lbfgs+newton"
+    use_lbfgs = method in ("lbfgs+newton", "lbfgs+hessian")
+    precond = PRECOND_SWITCH if method == "lbfgs+hessian" else 0.0
     n = len(sysm.radii)
     dbar = float(2.0 * np.mean(sysm.radii))
     f0 = sysm.p_t * dbar * dbar
@@ -636,8 +669,8 @@ def _run(p, sysm: _System, fire: FireSpec, force_tol, pressure_tol, max_iteratio
         if run_lbfgs and it < max_iterations:
             run_lbfgs = False
             deadline = None if time_limit is None else t0 + time_limit
-            k, ev, status = _lbfgs(sysm, force_tol, pressure_tol, max_iterations - it, L, record, it, switch,
-                                   deadline)
+            k, ev, status = _lbfgs(sysm, force_tol, pressure_tol, max_iterations - it, L, record, it,
+                                   switch if use_newton else 0.0, deadline, precond)
             it += k
             if status == "stalled":
                 v[:] = 0.0  # FIRE takes over from here
@@ -730,7 +763,45 @@ def _run(p, sysm: _System, fire: FireSpec, force_tol, pressure_tol, max_iteratio
     )
 
 
-def _lbfgs(sysm: _System, force_tol, pressure_tol, budget, L, record, it0, switch, deadline=None):
+class _HessianPreconditioner:
+    """H0 = (H + mu D)^-1 for L-BFGS: the sparse enthalpy Hessian factorised once and reused for many steps.
+
+    H is :func:`pack.forces.enthalpy_hessian` over every grain with a contact and the cell strains, in
+    the reduced units of :func:`_lbfgs` (x / d, e L / d; energy / (f0 d)); D = diag|H| and mu =
+    ``PRECOND_SHIFT`` make it positive definite where H is only semi-definite (the rigid translations,
+    two-contact grains). Grains without a contact get H0 = gamma I. The factorisation is
+    :class:`pack.linalg.SymmetricLU`; near equilibrium the contact network and H change little, so
+    H0 g is close to the Newton step and L-BFGS (Nocedal & Wright 2006, Sec. 7.2: any positive
+    definite H0) corrects what changed.
+    """
+
+    def __init__(self, sysm: "_System", L: float, f0: float, dbar: float, shift: float):
+        n = len(sysm.radii)
+        ncell = sysm.basis.shape[0]
+        ev = sysm.evaluate()
+        free = ev.contacts_per_grain > 0
+        h, _dof = enthalpy_hessian(sysm.s, sysm.cell, sysm.nl, sysm.radii, free, sysm.basis, sysm.target,
+                                   gauss_newton=PRECOND_GAUSS_NEWTON)
+        scale = np.full(h.shape[0], dbar)
+        if ncell:
+            scale[-ncell:] = dbar / L
+        dsc = sp.diags(scale)
+        h = (dsc @ h @ dsc) / (f0 * dbar)
+        diag = np.abs(h.diagonal())
+        floor = 1e-12 * float(diag.mean()) if diag.size else 1.0
+        self.lu = SymmetricLU((h + sp.diags(shift * diag + floor)).tocsc(), pivot_threshold=NEWTON_PIVOT_THRESHOLD)
+        idx = np.nonzero(free)[0]
+        self.sel = np.concatenate([(3 * idx[:, None] + np.arange(3)).ravel(), 3 * n + np.arange(ncell)])
+        self.mask = np.ones(3 * n + ncell, bool)
+        self.mask[self.sel] = False
+
+    def apply(self, q: np.ndarray, gamma: float) -> np.ndarray:
+        out = q * gamma
+        out[self.sel] = self.lu.solve(q[self.sel])
+        return out
+
+
+def _lbfgs(sysm: _System, force_tol, pressure_tol, budget, L, record, it0, switch, deadline=None, precond=0.0):
     """L-BFGS on the scaled enthalpy H = U + pV (pressure targets). Returns (iterations, evaluation, status).
 
     Nocedal & Wright, Numerical Optimization (2nd ed. 2006), Algorithm 7.4 (two-loop recursion) with an
@@ -759,6 +830,8 @@ def _lbfgs(sysm: _System, force_tol, pressure_tol, budget, L, record, it0, switc
         return g
 
     g = grad(ev)
+    quick = sysm.quick_residual(ev)
+    pre, pre_age, n_factor = None, 0, 0
     mem_s = np.zeros((LBFGS_MEMORY, g.size))
     mem_y = np.zeros((LBFGS_MEMORY, g.size))
     mem_rho = np.zeros(LBFGS_MEMORY)
@@ -774,11 +847,19 @@ def _lbfgs(sysm: _System, force_tol, pressure_tol, budget, L, record, it0, switc
             gamma = _dot(mem_s[last], mem_y[last]) / _dot(mem_y[last], mem_y[last])
         else:
             gamma = cap / max(float(np.abs(g).max()), 1e-300)
-        r = _two_loop(g, mem_s, mem_y, mem_rho, count, head, gamma)
+        if pre is None and precond > 0 and quick <= precond:
+            pre, pre_age = _HessianPreconditioner(sysm, L, f0, dbar, PRECOND_SHIFT), 0
+            n_factor += 1
+        if pre is not None:
+            qv, alphas = _two_loop_first(g, mem_s, mem_y, mem_rho, count, head)
+            r = _two_loop_second(pre.apply(qv, gamma), alphas, mem_s, mem_y, mem_rho, count, head)
+        else:
+            r = _two_loop(g, mem_s, mem_y, mem_rho, count, head, gamma)
         p = -r
         slope = _dot(g, p)
         if not slope < 0:  # not a descent direction: restart memory with steepest descent
             count = 0
+            pre = None
             p = -g * (cap / max(float(np.abs(g).max()), 1e-300))
             slope = _dot(g, p)
         biggest = float(np.abs(p).max())
@@ -787,6 +868,7 @@ def _lbfgs(sysm: _System, force_tol, pressure_tol, budget, L, record, it0, switc
             slope *= cap / biggest
         step = 1.0
         u_old, v_old = ev.energy, sysm.volume
+        noise = LINE_SEARCH_NOISE * (abs(u_old) + sysm.p_t * v_old) / e_scale
         accepted = False
         for _ls in range(30):
             s_old, cell_old, nl_old = sysm.s.copy(), sysm.cell.copy(), sysm.nl
@@ -797,6 +879,13 @@ def _lbfgs(sysm: _System, force_tol, pressure_tol, budget, L, record, it0, switc
             if np.isfinite(dh) and dh <= 1e-4 * step * slope:
                 accepted = True
                 break
+            if np.isfinite(dh) and abs(dh) <= noise:
+                # enthalpy change below its round-off: decide on the directional derivative instead
+                # (approximate Wolfe condition, Hager & Zhang 2005, SIAM J. Optim. 16, 170, eq. 4.1)
+                g_try = grad(ev_new)
+                if _dot(g_try, p) <= (2.0 * 0.1 - 1.0) * slope:
+                    accepted = True
+                    break
             sysm.s, sysm.cell, sysm.nl = s_old, cell_old, nl_old
             step *= 0.5
         k += 1
@@ -816,6 +905,10 @@ def _lbfgs(sysm: _System, force_tol, pressure_tol, budget, L, record, it0, switc
         ev, g = ev_new, g_new
         pres = sysm.pressure_residual(ev)
         quick = sysm.quick_residual(ev)
+        if pre is not None:
+            pre_age += 1
+            if pre_age >= PRECOND_REFRESH:
+                pre = None
         near = quick <= switch and pres <= 10 * switch
         if k % HISTORY_EVERY == 0 or near or quick <= force_tol:
             res, _ = sysm.residual(ev)

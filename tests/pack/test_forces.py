@@ -13,6 +13,9 @@ from pack.state import PackState
 ROUNDOFF = 1e-12
 #: Central differences with step h have error O(h^2 U'''); h = 1e-4 of the overlap gives ~1e-7 relative.
 FD_REL = 1e-5
+#: Smallest eigenvalue of a PSD matrix from eigvalsh: round-off ~ 1e-16 x the largest x sqrt(size);
+#: 1e-12 of the largest leaves a margin.
+PSD_ROUNDOFF = 1e-12
 SEED = 7
 
 
@@ -178,3 +181,17 @@ def test_virial_stress_matches_contact_sum():
     ref = np.einsum("c,ca,cb->ab", fn, c.normal, c.branch)
     np.testing.assert_allclose(ev.virial, ref, rtol=1e-10, atol=1e-12 * np.abs(ref).max())
     assert ev.n_contacts == c.count
+
+
+def test_gauss_newton_hessian_is_positive_semidefinite():
+    # sum_c k_c J_c^T J_c: PSD by construction, unlike the full enthalpy Hessian away from equilibrium
+    import pack
+
+    p = pack.random_pack(n=40, seed=2, solid_fraction=0.7)
+    e_table, _ = material_tables((emt.GLASS,))
+    s = p.positions @ np.linalg.inv(p.cell)
+    nl, s = build_neighbours(s, p.cell, p.radii, p.material, e_table, 0.2e-3)
+    free = np.ones(p.n, bool)
+    h, _ = enthalpy_hessian(s, p.cell, nl, p.radii, free, cell_basis("full"), 1e5 * np.eye(3), gauss_newton=True)
+    w = np.linalg.eigvalsh(h.toarray())
+    assert w.min() >= -PSD_ROUNDOFF * w.max()

@@ -76,7 +76,7 @@ def test_one_step_does_not_claim_convergence():
     assert not r.converged and "max_iterations" in r.message and r.iterations <= 1
 
 
-@pytest.mark.parametrize("method", ["fire", "fire+newton", "lbfgs+newton"])
+@pytest.mark.parametrize("method", ["fire", "fire+newton", "lbfgs+newton", "lbfgs+hessian"])
 def test_every_method_reaches_the_same_criterion(method):
     p = pack.random_pack(n=32, seed=SEED)
     r = pack.compress(p, grains=emt.GLASS, pressure=PRESSURE, method=method, force_tol=1e-6, max_iterations=200_000)
@@ -155,3 +155,66 @@ def test_fixed_cell_relaxes_forces_only(relaxed):
     r = pack.compress(strained, grains=emt.GLASS, pressure=PRESSURE, cell_dof="fixed")
     assert r.converged and r.residual <= FORCE_TOL
     np.testing.assert_array_equal(r.state.cell, strained.cell)
+
+
+# ---- compression schedule (module docstring of pack.relax, "Compression schedule")
+
+
+def test_auto_schedule_overshoots_from_a_loose_start(relaxed):
+    # random start (residual >> 1): stages from 100 x the target down by 10 x, ending at the target
+    assert relaxed.schedule[0] == pytest.approx(100 * PRESSURE)
+    assert relaxed.schedule[-1] == PRESSURE
+    ratios = np.array(relaxed.schedule[:-1]) / np.array(relaxed.schedule[1:])
+    assert np.all(ratios > 1.0)
+
+
+def test_schedule_history_names_each_stage(relaxed):
+    stages = {s.split("@")[1] for s in relaxed.history.stage}
+    assert len(stages) == len(relaxed.schedule)
+
+
+def test_relaxed_start_is_not_overshot(relaxed):
+    # a balanced start (residual <= 1) keeps its history: auto relaxes it directly
+    r = pack.compress(relaxed.state, grains=emt.GLASS, pressure=2 * PRESSURE, force_tol=FORCE_TOL)
+    assert r.schedule == ()
+    assert r.converged, r.message
+
+
+def test_direct_schedule_reaches_the_same_criterion():
+    p = pack.random_pack(n=32, seed=SEED)
+    r = pack.compress(p, grains=emt.GLASS, pressure=PRESSURE, force_tol=FORCE_TOL, schedule="direct")
+    assert r.schedule == ()
+    assert r.converged and r.residual <= FORCE_TOL and r.pressure_residual <= PRESSURE_TOL
+
+
+def test_overshoot_is_capped_by_the_grain_modulus():
+    # target 3e-5 G: 100 x would exceed 1e-3 G, so the first stage is at 1e-3 G
+    p = pack.random_pack(n=32, seed=SEED)
+    target = 3e-5 * emt.GLASS.shear_modulus
+    r = pack.compress(p, grains=emt.GLASS, pressure=target, force_tol=FORCE_TOL)
+    assert r.schedule[0] == pytest.approx(1e-3 * emt.GLASS.shear_modulus)
+    assert r.converged, r.message
+
+
+def test_no_stage_when_the_cap_leaves_less_than_one_step():
+    # target 1e-4 G: the cap 1e-3 G is only OVERSHOOT_STEP x the target, so the run is direct
+    p = pack.random_pack(n=32, seed=SEED)
+    r = pack.compress(p, grains=emt.GLASS, pressure=1e-4 * emt.GLASS.shear_modulus, force_tol=FORCE_TOL)
+    assert r.schedule == ()
+    assert r.converged, r.message
+
+
+def test_bad_schedule_names_the_value():
+    with pytest.raises(ValueError, match="schedule = 'sideways'"):
+        pack.compress(pack.random_pack(n=8, seed=SEED), grains=emt.GLASS, schedule="sideways")
+
+
+def test_overshoot_needs_a_pressure_target():
+    with pytest.raises(ValueError, match="overshoot"):
+        pack.compress(pack.random_pack(n=8, seed=SEED), grains=emt.GLASS, schedule="overshoot", cell_dof="fixed")
+
+
+def test_stopped_schedule_is_not_converged():
+    r = pack.compress(pack.random_pack(n=32, seed=SEED), grains=emt.GLASS, pressure=PRESSURE, max_iterations=50)
+    assert not r.converged
+    assert "not converged" in r.message

@@ -70,6 +70,7 @@ from pack.stiffness import (
     prepare_probe,
     relax_fixed_cell,
     solve_nonaffine,
+    start_imbalance,
     tensor_to_voigt_stress,
     voigt_unit_strain,
 )
@@ -329,7 +330,7 @@ def moduli(state: PackState, method: str = "linear-response", tangential: bool =
            geometric_stiffness: bool = False, strain: float = 1e-7, force_tol: float = DEFAULT_FORCE_TOL,
            friction: float | None = None, max_iterations: int = 50, min_contacts: int | None = None,
            network: str = "free", contacts: Contacts | None = None, solver: str = "auto",
-           relax_reference: bool = True) -> ModuliResult:
+           reference: str = "relax") -> ModuliResult:
     """Full 6x6 stiffness and isotropic moduli of a relaxed pack.
 
     Parameters
@@ -359,11 +360,14 @@ def moduli(state: PackState, method: str = "linear-response", tangential: bool =
         the elastic modulus the linear response computes; contacts that would have been made are still
         counted in the ProbeRecords); "free" lets pairs that close during the probe interact (secant
         response including contact making). See the module docstring.
-    relax_reference : bool
-        Probe only: first re-relax the unstrained start state in the probe's own force model (to
-        ``force_tol``) and start every probe's Newton from it, so that the input's residual imbalance
-        (at most the preparation's force tolerance) is not relaxed inside each probe. Its convergence,
-        residual and Newton iterations count in the result's.
+    reference : {"relax", "dead-load", "none"}
+        Probe only: how the input's residual imbalance (of order the preparation's force tolerance) is
+        kept out of the probes. "relax": first re-relax the unstrained state in the probe's own model to
+        ``force_tol`` and start every probe from it (its convergence, residual and iterations count in
+        the result's); "dead-load": hold the start imbalance as a constant external load
+        (pack.stiffness.start_imbalance), so the start state is an exact equilibrium — needed for
+        frictional packs, whose multi-grain rolling zero modes make a re-relaxation below the
+        preparation tolerance ill-posed; "none": relax each probe from the affinely strained input.
     contacts : pack.state.Contacts or None
         Linear response only: the contacts to use (default: every touching pair of ``state``).
     solver : {"auto", "direct", "cg"}
@@ -376,6 +380,8 @@ def moduli(state: PackState, method: str = "linear-response", tangential: bool =
     ModuliResult
     """
     _check_common(method, strain)
+    if reference not in ("relax", "dead-load", "none"):
+        raise ValueError(f"reference = {reference!r}; allowed: 'relax', 'dead-load', 'none'")
     if network not in ("free", "fixed"):
         raise ValueError(f"network = {network!r}; allowed: 'free', 'fixed'")
     t0 = time.perf_counter()
@@ -422,8 +428,9 @@ def moduli(state: PackState, method: str = "linear-response", tangential: bool =
     records = []
     lu = None
     q0 = None
+    hold = start_imbalance(pn, friction) if reference == "dead-load" else None
     ref_ok, ref_res, ref_its = True, 0.0, 0
-    if relax_reference:
+    if reference == "relax":
         ref, lu = relax_fixed_cell(pn, np.zeros((3, 3)), friction=friction, force_tol=force_tol,
                                    max_iterations=max_iterations, solver=solver)
         q0 = ref.displacements
@@ -433,7 +440,7 @@ def moduli(state: PackState, method: str = "linear-response", tangential: bool =
         for sgn in (1.0, -1.0):
             res, lu = relax_fixed_cell(pn, sgn * strain * voigt_unit_strain(k), friction=friction,
                                        force_tol=force_tol, max_iterations=max_iterations, lu=lu, solver=solver,
-                                       start=q0)
+                                       start=q0, dead_load=hold)
             sig.append(tensor_to_voigt_stress(res.stress))
             records.append(ProbeRecord(component=k, strain=sgn * strain, contacts_made=res.contacts_made,
                                        contacts_lost=res.contacts_lost, sliding=res.sliding,
@@ -526,7 +533,7 @@ class SweepResult:
 
 def strain_sweep(state: PackState, strains=(1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3), tangential: bool = True,
                  friction: float | None = None, force_tol: float = DEFAULT_FORCE_TOL,
-                 max_iterations: int = 100, network: str = "free") -> SweepResult:
+                 max_iterations: int = 100, network: str = "free", reference: str = "relax") -> SweepResult:
     """Strain probe at several amplitudes: flat where no contact changes, and where contacts start to change.
 
     Parameters
@@ -545,12 +552,14 @@ def strain_sweep(state: PackState, strains=(1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 
         Newton cap per probe.
     network : {"free", "fixed"}
         Probe contact network (:func:`moduli`); "free" (default) shows where contacts start to change.
+    reference : {"relax", "dead-load", "none"}
+        Handling of the input's residual imbalance (:func:`moduli`); "dead-load" for frictional packs.
     """
     t0 = time.perf_counter()
     rows = []
     for a in sorted(float(x) for x in strains):
         m = moduli(state, method="strain-probe", tangential=tangential, strain=a, force_tol=force_tol,
-                   friction=friction, max_iterations=max_iterations, network=network)
+                   friction=friction, max_iterations=max_iterations, network=network, reference=reference)
         rows.append(SweepRow(strain=a, bulk=m.bulk, shear=m.shear,
                              contacts_made=sum(p.contacts_made for p in m.probes),
                              contacts_lost=sum(p.contacts_lost for p in m.probes),

@@ -76,7 +76,7 @@ E 74, 016118, eq. 9 (non-affine correction C = C_Born - Xi^T H^-1 Xi / V).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.sparse as sp
@@ -110,6 +110,8 @@ __all__ = [
     "prepare_probe",
     "FixedCellRelaxResult",
     "relax_fixed_cell",
+    "start_imbalance",
+    "PROBE_NETWORKS",
 ]
 
 #: Voigt index -> tensor index pair (11, 22, 33, 23, 13, 12), as in emt.affine_stiffness.
@@ -919,6 +921,22 @@ def _factorize(pn: ProbeNetwork, ev: _Eval, cell: np.ndarray, solver: str = "aut
     return LinearSolver(h, pn.free_dofs // dpg, pn.free_dofs % dpg, dpg, method=solver)
 
 
+def start_imbalance(pn: ProbeNetwork, friction: float | None = None) -> np.ndarray:
+    """Net generalised force on every grain of the unstrained start state in the probe's model [N, N m].
+
+    Shape (N * dpg,), zero on rattlers' dofs; of order the preparation's force tolerance times the mean
+    normal force. Pass it as ``dead_load`` to :func:`relax_fixed_cell`.
+    """
+    if friction is not None and not friction >= 0:
+        raise ValueError(f"friction = {friction!r} is outside the allowed range [0, inf)")
+    n_g = pn.state.n
+    dpg = 6 if pn.rotations else 3
+    zero = np.zeros((n_g, 3))
+    g = _evaluate(pn, np.asarray(pn.state.cell, dtype=float), zero, zero, friction).gen_force.copy()
+    g.reshape(n_g, dpg)[pn.removed] = 0.0
+    return g
+
+
 @dataclass(frozen=True)
 class FixedCellRelaxResult:
     """Outcome of a Newton relaxation at fixed (strained) cell.
@@ -968,7 +986,8 @@ class FixedCellRelaxResult:
 
 def relax_fixed_cell(pn: ProbeNetwork, strain: np.ndarray, friction: float | None = None,
                      force_tol: float = 1e-9, max_iterations: int = 50, lu=None,
-                     solver: str = "auto", start: np.ndarray | None = None) -> tuple[FixedCellRelaxResult, object]:
+                     solver: str = "auto", start: np.ndarray | None = None,
+                     dead_load: np.ndarray | None = None) -> tuple[FixedCellRelaxResult, object]:
     """Apply the affine strain (3x3 [-]) to the start state of ``pn`` and relax at fixed cell by Newton.
 
     Parameters
@@ -991,6 +1010,11 @@ def relax_fixed_cell(pn: ProbeNetwork, strain: np.ndarray, friction: float | Non
     start : ndarray, shape (N, dpg), optional
         Non-affine displacements/rotations to start Newton from (``displacements`` of a previous result
         on the same ProbeNetwork: continuation along a strain path).
+    dead_load : ndarray, shape (N * dpg,), optional
+        Constant generalised force [N, N m] subtracted from the net force of every evaluation (see
+        :func:`start_imbalance`): holding the start state's residual imbalance as a fixed external load
+        makes the start state an exact equilibrium, so the probe measures the response to the strain
+        alone even when the preparation's tolerance is far above ``force_tol``.
 
     Returns
     -------
@@ -1020,8 +1044,16 @@ def relax_fixed_cell(pn: ProbeNetwork, strain: np.ndarray, friction: float | Non
         return float(rf)
 
     zeros_t = np.zeros((n_g, 3))
+    hold = None if dead_load is None else np.asarray(dead_load, dtype=float).ravel()
+    if hold is not None and hold.shape != (n_g * dpg,):
+        raise ValueError(f"dead_load has shape {hold.shape}; allowed: ({n_g * dpg},)")
+
+    def evaluate(uu, tt):
+        e = _evaluate(pn, cell, uu, tt if tt is not None else zeros_t, friction)
+        return e if hold is None else replace(e, gen_force=e.gen_force - hold)
+
     u, th = unpack(q)
-    ev = _evaluate(pn, cell, u, th if th is not None else zeros_t, friction)
+    ev = evaluate(u, th)
     res = resid(ev)
     it = 0
     nfac = 0
@@ -1045,7 +1077,7 @@ def relax_fixed_cell(pn: ProbeNetwork, strain: np.ndarray, friction: float | Non
         alpha = 1.0
         for _ in range(6):
             u, th = unpack(q + alpha * step)
-            ev_new = _evaluate(pn, cell, u, th if th is not None else zeros_t, friction)
+            ev_new = evaluate(u, th)
             res_new = resid(ev_new)
             if res_new < res:
                 break

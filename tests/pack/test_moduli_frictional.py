@@ -97,3 +97,30 @@ def test_forces_loading_a_zero_mode_are_flagged():
     # the stalled residual is the null-space load |P_null F| / |F| of the loaded strain
     null_load = abs(f[2, 0]) / np.linalg.norm(f[:, 0])
     assert abs(sol.residual - null_load) < NULL_LOAD_ACCURACY
+
+
+#: The probe's Newton tolerance in these checks [-] (pack.moduli.DEFAULT_FORCE_TOL).
+PROBE_FORCE_TOL = 1e-10
+
+
+def _probe_network(state):
+    d = 2.0 * float(np.mean(state.radii))
+    return stiffness.prepare_probe(state, tangential=True, margin=0.02 * d)
+
+
+def test_probe_starts_from_the_stored_tangential_springs(frictional_pack):
+    # with the preparation's springs as the start load the probe's model is in the preparation's force
+    # balance (relative residual below the compression tolerance); without them it would be O(1)
+    pn = _probe_network(frictional_pack)
+    res, _ = stiffness.relax_fixed_cell(pn, np.zeros((3, 3)), friction=FRICTION, force_tol=PROBE_FORCE_TOL,
+                                        max_iterations=0)
+    assert np.count_nonzero(np.linalg.norm(pn.spring0, axis=1)) > 0
+    assert res.residual < FORCE_TOL
+
+
+def test_dead_load_makes_the_start_state_an_equilibrium(frictional_pack):
+    pn = _probe_network(frictional_pack)
+    hold = stiffness.start_imbalance(pn, FRICTION)
+    res, _ = stiffness.relax_fixed_cell(pn, np.zeros((3, 3)), friction=FRICTION, force_tol=PROBE_FORCE_TOL,
+                                        dead_load=hold)
+    assert res.converged and res.iterations == 0

@@ -47,10 +47,13 @@ the target (the last step at most sqrt(OVERSHOOT_STEP) times further), intermedi
 ``STAGE_FORCE_TOL``; before each stage the cell is expanded affinely by the strain that takes the mean
 overlap from its value at the previous pressure to that at the next (Hertz delta ~ p^(2/3),
 :func:`_affine_prestep`). This is a preparation protocol, not only a solver: the pack reached is a
-different (denser) jammed state than direct compression gives — the jamming density of frictionless
-spheres depends on the compression history (Chaudhuri, Berthier & Sastry 2010, Phys. Rev. Lett. 104,
-165701). Measured, N = 1000 at 100 kPa: direct phi 0.6366, Z 6.162, 51 964 iterations; overshoot
-1e7 -> 1e6 -> 1e5 Pa phi 0.6394, Z 6.174, 15 574 iterations. ``auto`` overshoots only from an
+different jammed state than direct compression gives — the jamming density of frictionless spheres
+depends on the compression history (Chaudhuri, Berthier & Sastry 2010, Phys. Rev. Lett. 104, 165701).
+Measured (glass, 0.9–1.1 mm, seed 1, 100 kPa, force_tol 1e-8): N = 1000 direct phi 0.6366, Z 6.162,
+51 964 iterations, 18.3 s; overshoot 1e7 -> 1e6 -> 1e5 Pa phi 0.6361, Z 6.175, 8 487 iterations, 6.8 s.
+N = 4000 direct phi 0.6394, Z 6.174, 198 510 iterations, 389 s; overshoot phi 0.6396, Z 6.175,
+29 021 iterations, 65 s (shared machine). Iteration counts of the final stage scatter by ~3x between
+seeds and with any change of rounding (the order of rearrangements is chaotic); Z is stable to 0.01. ``auto`` overshoots only from an
 unbalanced start, so relaxed starts (load–unload steps, re-relaxation after a strain) keep their history.
 
 Convergence (both required): residual = max |net force| over non-rattler grains / mean contact force

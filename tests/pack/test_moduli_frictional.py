@@ -124,3 +124,29 @@ def test_dead_load_makes_the_start_state_an_equilibrium(frictional_pack):
     res, _ = stiffness.relax_fixed_cell(pn, np.zeros((3, 3)), friction=FRICTION, force_tol=PROBE_FORCE_TOL,
                                         dead_load=hold)
     assert res.converged and res.iterations == 0
+
+
+#: Smallest probe amplitude of the issue's sweep [-].
+SMALLEST_STRAIN = 1e-9
+#: Newton cap of the friction probes (CI time; with contacts at the Coulomb cap the frictional probes
+#: do not reach the 1e-10 tolerance, which the sweep reports through ``converged``).
+FRICTION_PROBE_MAX_ITERATIONS = 2
+
+
+def test_prepared_contacts_at_the_coulomb_cap_slide_at_the_smallest_strain(frictional_pack):
+    # compression leaves springs on the Coulomb cone; loading them further slides them at any amplitude
+    m = moduli(frictional_pack, method="strain-probe", tangential=True, strain=SMALLEST_STRAIN,
+               friction=FRICTION, reference="dead-load", max_iterations=FRICTION_PROBE_MAX_ITERATIONS)
+    assert sum(p.sliding for p in m.probes) > 0
+
+
+@pytest.mark.slow
+def test_friction_sweep_reports_sliding_from_the_smallest_amplitude(frictional_pack):
+    """The issue's amplitude sweep at mu = 0.3, 1e-9 .. 1e-3 (sliding allowed): contacts slide from the
+    smallest amplitude on, so the elastic (no-slip) regime of this prepared pack lies below 1e-9."""
+    from pack.moduli import strain_sweep
+    sw = strain_sweep(frictional_pack, strains=(1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3), tangential=True,
+                      friction=FRICTION, reference="dead-load")
+    assert len(sw.rows) == 7
+    assert sw.first_change == SMALLEST_STRAIN
+    assert all(r.sliding > 0 for r in sw.rows)

@@ -74,7 +74,14 @@ def test_probe_matches_linear_response(random_pack, tangential):
 @pytest.mark.parametrize("tangential", [True, False])
 def test_probe_matches_linear_response_2000_grains(tangential):
     """The elastic (fixed-network) probe: the tangent modulus of the pack's own contact network, the
-    quantity the linear response computes (S4 Sec. 5.2; pack.moduli docstring)."""
+    quantity the linear response computes (S4 Sec. 5.2; pack.moduli docstring).
+
+    Measured 2026-12-15 on the pack of pack.compress at commit d5b3cec: tangential=True 1.4188e-07
+    (passes); tangential=False 5.0413e-04 (FAILS, fixed and free network alike): the pack holds one
+    contact (grains 1320-1493) with f_n = 6.4e-6 <f_n> and overlap 7.7e-8 d (median 2.0e-4 d) whose Hertz
+    tangent stiffness is still 0.02 <k_n>; a 1e-7 strain moves its overlap by ~1e-7 d, so it opens in 3
+    of the 12 probes (contacts_lost, no contact is made). No probe that keeps the Hertz law can hold
+    an opening contact; at 1e-8 (no contact lost) the same comparison gives 1.0431e-05."""
     s = prepared(N_SLOW)
     lr = moduli(s, tangential=tangential, geometric_stiffness=True)
     pr = moduli(s, method="strain-probe", tangential=tangential, strain=1e-7, network="fixed")

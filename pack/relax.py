@@ -5,12 +5,18 @@ positions and the cell strain (an ASE-style unit-cell filter: the cell strains a
 first with a first-order method from the loose start, then — when close — with damped Newton steps
 on the sparse enthalpy Hessian. ``method``:
 
-- ``"lbfgs+newton"`` (``"auto"`` for isotropic targets): L-BFGS on H (Nocedal & Wright 2006, Alg. 7.4,
+- ``"lbfgs+newton"`` (``"auto"`` for isotropic targets up to ``NEWTON_AUTO_MAX_GRAINS`` grains): L-BFGS on H (Nocedal & Wright 2006, Alg. 7.4,
   memory ``LBFGS_MEMORY``, Armijo backtracking) until the residual is below ``NEWTON_SWITCH``, then Newton.
 - ``"fire+newton"`` (``"auto"`` for an anisotropic ``target_stress``, which has no enthalpy): FIRE, then Newton.
 - ``"lbfgs+hessian"``: L-BFGS whose initial inverse Hessian H0 becomes, below ``PRECOND_SWITCH``, the
   factorised sparse Gauss–Newton Hessian of the enthalpy (:class:`_HessianPreconditioner`, refreshed
   every ``PRECOND_REFRESH`` steps) — a quasi-Newton finish that reuses one factorisation for many steps.
+- ``"lbfgs"`` (``"auto"`` for larger isotropic problems): L-BFGS to the tolerance (FIRE if its line
+  search stalls), no second-order stage. Measured, N = 4000 glass at 100 kPa (shared machine, CPU
+  time): lbfgs 31 551 iterations / 45.6 s, lbfgs+newton 29 021 / 57.1 s (6 Newton steps); at 10 MPa
+  lbfgs+newton spent 58.2 s CPU on 11 232 iterations with 10 Newton steps, lbfgs 12 160 / ~21 s —
+  each Newton step factorises ~12 000 unknowns (1.3 s and more with damping retries) while the
+  L-BFGS tail from residual 1e-3 to 1e-8 takes ~1 000 steps of ~1.3 ms.
 - ``"fire"``: FIRE only.
 
 Line search (L-BFGS): Armijo backtracking on H; when the change of H is below its round-off
@@ -191,8 +197,11 @@ class CompressResult:
     schedule: tuple[float, ...] = ()
 
 
+#: ``method="auto"`` adds the Newton finish up to this many grains (above, its factorisations cost more
+#: than the L-BFGS tail they replace: measured figures in the module docstring).
+NEWTON_AUTO_MAX_GRAINS = 2000
 #: Accepted ``method`` names.
-METHODS = ("auto", "fire", "fire+newton", "lbfgs+newton", "lbfgs+hessian")
+METHODS = ("auto", "fire", "fire+newton", "lbfgs", "lbfgs+newton", "lbfgs+hessian")
 #: FIRE steps between history rows / full (rattler-aware) convergence checks.
 HISTORY_EVERY = 50
 #: FIRE hands over to Newton below this residual (and 10x this pressure residual) ...
@@ -487,8 +496,9 @@ def compress(
         Largest number of FIRE + Newton steps.
     tangential : bool
         Mindlin tangential springs (frictional protocol only; the frictionless energy has none).
-    method : {"auto", "lbfgs+newton", "fire+newton", "fire"}
-        ``auto`` = ``lbfgs+newton`` for an isotropic target, ``fire+newton`` otherwise (module docstring).
+    method : {"auto", "lbfgs", "lbfgs+newton", "lbfgs+hessian", "fire+newton", "fire"}
+        ``auto`` = ``lbfgs+newton`` for an isotropic target and at most ``NEWTON_AUTO_MAX_GRAINS`` grains,
+        ``lbfgs`` for more, ``fire+newton`` for an anisotropic target (module docstring).
     progress : callable or None
         Called with a :class:`CompressProgress` every ``HISTORY_EVERY`` first-order steps and each Newton step.
     target_stress : array_like (3, 3) or None
@@ -535,7 +545,10 @@ def compress(
     cell_basis(cell_dof)  # validates the name
     isotropic = bool(np.allclose(st, st[0, 0] * np.eye(3)))
     if method == "auto":
-        method = "lbfgs+newton" if isotropic else "fire+newton"
+        if isotropic:
+            method = "lbfgs+newton" if p.n <= NEWTON_AUTO_MAX_GRAINS else "lbfgs"
+        else:
+            method = "fire+newton"
     if method.startswith("lbfgs") and not isotropic:
         raise ValueError(f"method = {method!r} needs an isotropic target (H = U + pV); use 'fire+newton'")
     if schedule not in ("auto", "direct", "overshoot"):
@@ -637,7 +650,7 @@ def _run_schedule(p, sysm, pressures, mats, st, cell_dof, fire, force_tol, press
 def _run(p, sysm: _System, fire: FireSpec, force_tol, pressure_tol, max_iterations, method, progress, t0,
          time_limit=None):
     use_newton = method in ("fire+newton", "lbfgs+newton")
-    use_lbfgs = method in ("lbfgs+newton", "lbfgs+hessian")
+    use_lbfgs = method in ("lbfgs", "lbfgs+newton", "lbfgs+hessian")
     precond = PRECOND_SWITCH if method == "lbfgs+hessian" else 0.0
     n = len(sysm.radii)
     dbar = float(2.0 * np.mean(sysm.radii))

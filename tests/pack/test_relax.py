@@ -76,7 +76,7 @@ def test_one_step_does_not_claim_convergence():
     assert not r.converged and "max_iterations" in r.message and r.iterations <= 1
 
 
-@pytest.mark.parametrize("method", ["fire", "fire+newton", "lbfgs+newton", "lbfgs+hessian"])
+@pytest.mark.parametrize("method", ["fire", "fire+newton", "lbfgs", "lbfgs+newton", "lbfgs+hessian"])
 def test_every_method_reaches_the_same_criterion(method):
     p = pack.random_pack(n=32, seed=SEED)
     r = pack.compress(p, grains=emt.GLASS, pressure=PRESSURE, method=method, force_tol=1e-6, max_iterations=200_000)
@@ -87,6 +87,12 @@ def test_every_method_reaches_the_same_criterion(method):
 def test_fire_without_newton_has_no_newton_steps():
     p = pack.random_pack(n=32, seed=SEED)
     r = pack.compress(p, grains=emt.GLASS, pressure=PRESSURE, method="fire", force_tol=1e-4)
+    assert r.newton_iterations == 0 and r.converged
+
+
+def test_lbfgs_alone_has_no_newton_steps():
+    p = pack.random_pack(n=32, seed=SEED)
+    r = pack.compress(p, grains=emt.GLASS, pressure=PRESSURE, method="lbfgs", force_tol=1e-6)
     assert r.newton_iterations == 0 and r.converged
 
 
@@ -218,3 +224,12 @@ def test_stopped_schedule_is_not_converged():
     r = pack.compress(pack.random_pack(n=32, seed=SEED), grains=emt.GLASS, pressure=PRESSURE, max_iterations=50)
     assert not r.converged
     assert "not converged" in r.message
+
+
+def test_auto_method_drops_newton_for_large_packs(monkeypatch):
+    # above NEWTON_AUTO_MAX_GRAINS grains the factorisations cost more than the L-BFGS tail (measured)
+    import pack.relax as relax
+
+    monkeypatch.setattr(relax, "NEWTON_AUTO_MAX_GRAINS", 16)
+    r = pack.compress(pack.random_pack(n=32, seed=SEED), grains=emt.GLASS, pressure=PRESSURE, force_tol=1e-6)
+    assert r.method == "lbfgs" and r.newton_iterations == 0 and r.converged

@@ -554,6 +554,18 @@ def strain_sweep(state: PackState, strains=(1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 
         Probe contact network (:func:`moduli`); "free" (default) shows where contacts start to change.
     reference : {"relax", "dead-load", "none"}
         Handling of the input's residual imbalance (:func:`moduli`); "dead-load" for frictional packs.
+
+    Notes
+    -----
+    With ``friction`` the probe's springs start from the preparation's stored springs, so contacts that
+    the preparation left on the Coulomb cone slide at any amplitude. Measured (200 glass grains,
+    ``pack.compress_frictional`` at mu = 0.3, 1e5 Pa, force_tol 1e-6, seed 1; 441 contacts): sliding
+    from 1e-9 on (761 sliding contacts summed over the 12 probes), contacts lost from 1e-8, made from
+    1e-5; Hill G / G_no-slip 0.753 (1e-9), 0.717 (1e-8), 0.719 (1e-7), 0.670 (1e-6), 0.555 (1e-5),
+    0.402 (1e-4), 0.173 (1e-3). Newton (secant tangent of the capped springs) did not reach the 1e-10
+    tolerance at any amplitude with sliding contacts (residual ~1e-7 at 1e-9, ~1e-5 at 1e-7): those
+    rows are flagged ``converged = False`` and their moduli are uncertain by roughly residual x p /
+    (strain x G).
     """
     t0 = time.perf_counter()
     rows = []
@@ -901,6 +913,12 @@ def moduli_accuracy_study(state: PackState, force_tols=(1e-4, 1e-6, 1e-8, 1e-10)
     -----
     The reference is the linear response WITH the geometric term, the exact tangent of the stress the
     probe measures (module docstring); the network-only linear response is timed too.
+
+    Measured on a 4000-grain pack (2 x 2 x 2 replica of pack.compress(500 grains, seed 1, 1e5 Pa),
+    tangential springs, machine loaded by 3-4 processes on 2 cores): linear response 3.1 s (CG);
+    stiffness_error of the probe 2.7e-1 at (force_tol 1e-4, strain 1e-8) — the tolerance dominates —,
+    1.0e-5 at (1e-6, 1e-7), 1.4e-8 at (1e-8, 1e-7), 4.5e-9 at (1e-10, 1e-8); at 1e-5 strain 3.1e-4 for
+    every tolerance (nonlinearity dominates); probe wall times 3-170 s.
     """
     t0 = time.perf_counter()
     ref = moduli(state, tangential=tangential, geometric_stiffness=True)

@@ -76,12 +76,14 @@ def test_probe_matches_linear_response_2000_grains(tangential):
     """The elastic (fixed-network) probe: the tangent modulus of the pack's own contact network, the
     quantity the linear response computes (S4 Sec. 5.2; pack.moduli docstring).
 
-    Measured 2026-12-15 on the pack of pack.compress at commit d5b3cec: tangential=True 1.4188e-07
-    (passes); tangential=False 5.0413e-04 (FAILS, fixed and free network alike): the pack holds one
-    contact (grains 1320-1493) with f_n = 6.4e-6 <f_n> and overlap 7.7e-8 d (median 2.0e-4 d) whose Hertz
-    tangent stiffness is still 0.02 <k_n>; a 1e-7 strain moves its overlap by ~1e-7 d, so it opens in 3
-    of the 12 probes (contacts_lost, no contact is made). No probe that keeps the Hertz law can hold
-    an opening contact; at 1e-8 (no contact lost) the same comparison gives 1.0431e-05."""
+    Measured 2026-12-15 (pack.compress at 7814b1a): tangential=False 1.3217e-05, tangential=True
+    3.8599e-08, no contact made or lost (both pass). One run of pack.compress at d5b3cec produced a
+    different pack than a second run of the same code (cell 0.69 % apart: not reproducible) on which
+    tangential=False gave 5.0413e-04 (fails, fixed and free network alike): that pack holds one contact
+    with f_n = 6.4e-6 <f_n> and overlap 7.7e-8 d (median 2.0e-4 d) whose Hertz tangent stiffness is
+    still 0.02 <k_n>; a 1e-7 strain moves its overlap by ~1e-7 d, so it opens in 3 of the 12 probes
+    (contacts_lost; none made). No probe that keeps the Hertz law can hold an opening contact; at 1e-8
+    (nothing lost) that pack gives 1.0431e-05."""
     s = prepared(N_SLOW)
     lr = moduli(s, tangential=tangential, geometric_stiffness=True)
     pr = moduli(s, method="strain-probe", tangential=tangential, strain=1e-7, network="fixed")

@@ -76,7 +76,7 @@ def test_probe_matches_linear_response_2000_grains(tangential):
     """The elastic (fixed-network) probe: the tangent modulus of the pack's own contact network, the
     quantity the linear response computes (S4 Sec. 5.2; pack.moduli docstring).
 
-    Measured 2026-12-15 (pack.compress at 7814b1a): tangential=False 1.3217e-05, tangential=True
+    Measured 2026-12-15 (pack.compress at c434609): tangential=False 1.3217e-05, tangential=True
     3.8599e-08, no contact made or lost (both pass). One run of pack.compress at d5b3cec produced a
     different pack than a second run of the same code (cell 0.69 % apart: not reproducible) on which
     tangential=False gave 5.0413e-04 (fails, fixed and free network alike): that pack holds one contact

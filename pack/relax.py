@@ -245,6 +245,9 @@ OVERSHOOT_START_RESIDUAL = 1.0
 #: Intermediate stages stop at these tolerances (their state is only the next stage's start).
 STAGE_FORCE_TOL = 1e-1
 STAGE_PRESSURE_TOL = 1e-2
+#: Packs with at least this many grains are relaxed with the grains in spatial order (:func:`_spatial_order`);
+#: smaller ones fit in cache and keep their order (and exactly their arithmetic).
+SPATIAL_SORT_MIN_GRAINS = 8000
 #: Verlet skin as a fraction of the mean diameter.
 SKIN_FRACTION = 0.2
 
@@ -322,16 +325,33 @@ def _two_loop_second(q, alphas, mem_s, mem_y, mem_rho, count, head):
     return q
 
 
+def _spatial_order(s: np.ndarray) -> np.ndarray:
+    """Permutation putting grains in lexicographic order of bins of ~2 diameters (fractional coordinates).
+
+    Measured at N = 16 000: the force loop took 3.4 ms per evaluation in the generator's random order
+    (cache misses on the partner grain), 7.5x its time at N = 4000 for 4x the pairs."""
+    n = s.shape[0]
+    nb = max(1, int(round(n ** (1.0 / 3.0) / 2.5)))
+    w = s - np.floor(s)
+    b = np.minimum((w * nb).astype(np.int64), nb - 1)
+    return np.lexsort((b[:, 2], b[:, 1], b[:, 0]))
+
+
 class _System:
     """Mutable working set: fractional coordinates, cell, neighbour list, evaluations."""
 
     def __init__(self, state: PackState, grains, target_stress, cell_dof: str, skin: float):
-        self.radii = np.ascontiguousarray(state.radii, float)
-        self.material = np.ascontiguousarray(state.material, np.int64)
+        self.cell = np.array(state.cell, float)
+        s = state.positions @ self.inv_cell
+        # grains in spatial (bin) order for large packs: the pair loops then touch memory nearby
+        self.order = _spatial_order(s) if state.n >= SPATIAL_SORT_MIN_GRAINS else None
+        if self.order is not None:
+            s = s[self.order]
+        self.radii = np.ascontiguousarray(self._sorted(state.radii), float)
+        self.material = np.ascontiguousarray(self._sorted(state.material), np.int64)
         self.grains = grains
         self.e_table, _ = material_tables(grains)
-        self.cell = np.array(state.cell, float)
-        self.s = state.positions @ self.inv_cell
+        self.s = np.ascontiguousarray(s)
         self.target = np.asarray(target_stress, float)
         self.p_t = float(np.trace(self.target) / 3.0)
         self.basis = cell_basis(cell_dof)
@@ -412,8 +432,15 @@ class _System:
             return float("inf")
         return float(np.sqrt(worst)) / ev.mean_force
 
+    def _sorted(self, a: np.ndarray) -> np.ndarray:
+        return np.asarray(a) if self.order is None else np.asarray(a)[self.order]
+
     def to_state(self, template: PackState) -> PackState:
         s = self.s - np.floor(self.s)
+        if self.order is not None:  # back to the caller's grain order
+            s_out = np.empty_like(s)
+            s_out[self.order] = s
+            s = s_out
         return PackState(cell=self.cell.copy(), positions=s @ self.cell, radii=template.radii.copy(),
                          material=template.material.copy(), grains=self.grains, rotations=template.rotations)
 

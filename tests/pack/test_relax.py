@@ -233,3 +233,28 @@ def test_auto_method_drops_newton_for_large_packs(monkeypatch):
     monkeypatch.setattr(relax, "NEWTON_AUTO_MAX_GRAINS", 16)
     r = pack.compress(pack.random_pack(n=32, seed=SEED), grains=emt.GLASS, pressure=PRESSURE, force_tol=1e-6)
     assert r.method == "lbfgs" and r.newton_iterations == 0 and r.converged
+
+
+def test_spatial_sort_returns_the_callers_grain_order(monkeypatch):
+    # large packs are relaxed in spatial order internally; the result comes back in the input order
+    import pack.relax as relax
+
+    monkeypatch.setattr(relax, "SPATIAL_SORT_MIN_GRAINS", 8)
+    start = pack.random_pack(n=48, diameters=(0.5e-3, 1.5e-3), seed=SEED)
+    r = pack.compress(start, grains=emt.GLASS, pressure=PRESSURE, force_tol=FORCE_TOL)
+    assert r.converged, r.message
+    assert np.array_equal(r.state.radii, start.radii)
+    net = contact_network(r.state)
+    f = np.zeros((r.state.n, 3))
+    normal = net.branch / np.linalg.norm(net.branch, axis=1)[:, None]
+    np.add.at(f, net.i, -net.forces[:, None] * normal)
+    np.add.at(f, net.j, net.forces[:, None] * normal)
+    assert np.linalg.norm(f[~net.rattlers], axis=1).max() / net.mean_force <= 10 * FORCE_TOL  # 10x: re-read
+
+
+def test_spatial_order_is_a_permutation():
+    from pack.relax import _spatial_order
+
+    s = np.random.default_rng(0).random((500, 3)) * 3 - 1  # unwrapped fractional coordinates
+    order = _spatial_order(s)
+    assert sorted(order.tolist()) == list(range(500))

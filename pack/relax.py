@@ -57,8 +57,8 @@ different jammed state than direct compression gives — the jamming density of 
 depends on the compression history (Chaudhuri, Berthier & Sastry 2010, Phys. Rev. Lett. 104, 165701).
 Measured (glass, 0.9–1.1 mm, seed 1, 100 kPa, force_tol 1e-8): N = 1000 direct phi 0.6366, Z 6.162,
 51 964 iterations, 18.3 s; overshoot 1e7 -> 1e6 -> 1e5 Pa phi 0.6361, Z 6.175, 8 487 iterations, 6.8 s.
-N = 4000 direct phi 0.6394, Z 6.174, 198 510 iterations, 389 s; overshoot phi 0.6396, Z 6.175,
-29 021 iterations, 65 s (shared machine). Iteration counts of the final stage scatter by ~3x between
+N = 4000 direct phi 0.6394, Z 6.174, 198 510 iterations, 389 s; overshoot (method lbfgs) phi 0.6396,
+Z 6.175, 31 551 iterations, 43.8 s; N = 16 000 overshoot 49 949 iterations, 341 s (shared machine). Iteration counts of the final stage scatter by ~3x between
 seeds and with any change of rounding (the order of rearrangements is chaotic); Z is stable to 0.01. ``auto`` overshoots only from an
 unbalanced start, so relaxed starts (load–unload steps, re-relaxation after a strain) keep their history.
 
@@ -232,7 +232,6 @@ LBFGS_MEMORY = 10
 PRECOND_SWITCH = 1e-1
 PRECOND_REFRESH = 50
 PRECOND_SHIFT = 1e-6
-PRECOND_GAUSS_NEWTON = True
 #: Largest L-BFGS step of any reduced coordinate, as a fraction of the smallest radius.
 LBFGS_MAX_STEP = 0.1
 #: Compression schedule (module docstring): first stage at OVERSHOOT_FACTOR x the target, at most
@@ -588,8 +587,8 @@ def compress(
     pressures = _schedule_pressures(sysm, mats, schedule, isotropic, cell_dof)
     if len(pressures) == 1:
         return _run(p, sysm, fire, force_tol, pressure_tol, int(max_iterations), method, progress, t0, time_limit)
-    return _run_schedule(p, sysm, pressures, mats, st, cell_dof, fire, force_tol, pressure_tol, int(max_iterations),
-                         method, progress, t0, time_limit)
+    return _run_schedule(p, sysm, pressures, st, fire, force_tol, pressure_tol, int(max_iterations), method,
+                         progress, t0, time_limit)
 
 
 def _schedule_pressures(sysm: "_System", mats, schedule: str, isotropic: bool, cell_dof: str) -> list[float]:
@@ -607,12 +606,9 @@ def _schedule_pressures(sysm: "_System", mats, schedule: str, isotropic: bool, c
     if p_hi <= OVERSHOOT_STEP * p_t:
         return [p_t]
     stages = [p_hi]
-    while stages[-1] / OVERSHOOT_STEP > p_t * (1.0 + 1e-9):
+    while stages[-1] / OVERSHOOT_STEP > p_t * OVERSHOOT_STEP ** 0.5:  # the last step at most sqrt(STEP) x
         stages.append(stages[-1] / OVERSHOOT_STEP)
-    stages[-1] = p_t if stages[-1] <= p_t * OVERSHOOT_STEP ** 0.5 else stages[-1]
-    if stages[-1] != p_t:
-        stages.append(p_t)
-    return stages
+    return stages + [p_t]
 
 
 def _affine_prestep(sysm: "_System", p_now: float, p_next: float) -> float:
@@ -629,8 +625,8 @@ def _affine_prestep(sysm: "_System", p_now: float, p_next: float) -> float:
     return eps
 
 
-def _run_schedule(p, sysm, pressures, mats, st, cell_dof, fire, force_tol, pressure_tol, max_iterations, method,
-                  progress, t0, time_limit):
+def _run_schedule(p, sysm, pressures, st, fire, force_tol, pressure_tol, max_iterations, method, progress, t0,
+                  time_limit):
     """Relax at each stage pressure in turn (intermediate stages to ``STAGE_FORCE_TOL``), sharing the budgets."""
     its = newton = rebuilds = 0
     h_it, h_stage, h_res, h_pres, h_t = [], [], [], [], []
@@ -818,13 +814,12 @@ class _HessianPreconditioner:
     definite H0) corrects what changed.
     """
 
-    def __init__(self, sysm: "_System", L: float, f0: float, dbar: float, shift: float):
+    def __init__(self, sysm: "_System", ev: ForceEval, L: float, f0: float, dbar: float, shift: float):
         n = len(sysm.radii)
         ncell = sysm.basis.shape[0]
-        ev = sysm.evaluate()
         free = ev.contacts_per_grain > 0
         h, _dof = enthalpy_hessian(sysm.s, sysm.cell, sysm.nl, sysm.radii, free, sysm.basis, sysm.target,
-                                   gauss_newton=PRECOND_GAUSS_NEWTON)
+                                   gauss_newton=True)
         scale = np.full(h.shape[0], dbar)
         if ncell:
             scale[-ncell:] = dbar / L
@@ -874,7 +869,7 @@ def _lbfgs(sysm: _System, force_tol, pressure_tol, budget, L, record, it0, switc
 
     g = grad(ev)
     quick = sysm.quick_residual(ev)
-    pre, pre_age, n_factor = None, 0, 0
+    pre, pre_age = None, 0
     mem_s = np.zeros((LBFGS_MEMORY, g.size))
     mem_y = np.zeros((LBFGS_MEMORY, g.size))
     mem_rho = np.zeros(LBFGS_MEMORY)
@@ -891,8 +886,7 @@ def _lbfgs(sysm: _System, force_tol, pressure_tol, budget, L, record, it0, switc
         else:
             gamma = cap / max(float(np.abs(g).max()), 1e-300)
         if pre is None and precond > 0 and quick <= precond:
-            pre, pre_age = _HessianPreconditioner(sysm, L, f0, dbar, PRECOND_SHIFT), 0
-            n_factor += 1
+            pre, pre_age = _HessianPreconditioner(sysm, ev, L, f0, dbar, PRECOND_SHIFT), 0
         if pre is not None:
             qv, alphas = _two_loop_first(g, mem_s, mem_y, mem_rho, count, head)
             r = _two_loop_second(pre.apply(qv, gamma), alphas, mem_s, mem_y, mem_rho, count, head)

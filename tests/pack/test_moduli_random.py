@@ -77,9 +77,9 @@ def test_probe_matches_linear_response_2000_grains(tangential):
     quantity the linear response computes (S4 Sec. 5.2; pack.moduli docstring).
 
     Measured 2026-12-15 (pack.compress at c434609): tangential=False 1.3217e-05, tangential=True
-    3.8599e-08, no contact made or lost (both pass). One run of pack.compress at d5b3cec produced a
-    different pack than a second run of the same code (cell 0.69 % apart: not reproducible) on which
-    tangential=False gave 5.0413e-04 (fails, fixed and free network alike): that pack holds one contact
+    3.8599e-08, no contact made or lost (both pass). Another pack (from a pack.compress run at d5b3cec made
+    while relax.py was being edited; at 2179cd9 repeated runs give identical packs) gave for
+    tangential=False 5.0413e-04 (fails, fixed and free network alike): that pack holds one contact
     with f_n = 6.4e-6 <f_n> and overlap 7.7e-8 d (median 2.0e-4 d) whose Hertz tangent stiffness is
     still 0.02 <k_n>; a 1e-7 strain moves its overlap by ~1e-7 d, so it opens in 3 of the 12 probes
     (contacts_lost; none made). No probe that keeps the Hertz law can hold an opening contact; at 1e-8

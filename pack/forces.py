@@ -124,52 +124,135 @@ def _sep(s, cell, shift, a, b, c):
     return x, y, z
 
 
+@numba.njit(cache=True, inline="always")
+def _pair(s, cell, shift, e_star, r_star, radii, a, b, c):
+    """Pair c (grains a, b): (in contact, branch x, y, z [m], r^2 [m^2], normal, force f, stiffness k, energy)."""
+    x, y, z = _sep(s, cell, shift, a, b, c)
+    r2 = x * x + y * y + z * z
+    rsum = radii[a] + radii[b]
+    if r2 >= rsum * rsum:
+        return False, x, y, z, r2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    r = np.sqrt(r2)
+    delta = rsum - r
+    if r > 1e-12 * rsum:
+        nx, ny, nz = x / r, y / r, z / r
+    else:  # coincident centres: any direction is a valid normal; choose x
+        nx, ny, nz = 1.0, 0.0, 0.0
+    f = _hertz_force(delta, e_star[c], r_star[c])
+    k = _hertz_stiffness(delta, e_star[c], r_star[c])
+    e = _hertz_energy(delta, e_star[c], r_star[c])
+    return True, x, y, z, r2, nx, ny, nz, f, k, e
+
+
 @numba.njit(cache=True)
-def _evaluate(s, cell, pi, pj, shift, e_star, r_star, radii, forces, virial, count, ksum):
+def _accumulate(s, cell, pi, pj, shift, e_star, r_star, radii, lo, hi, forces, count, ksum, out):
+    """Add pairs lo..hi-1 to ``forces``, ``count``, ``ksum``; out[:13] = (energy U [J], sum f [N],
+    sum k r^2 [N m], contacts, virial row by row [N m]) of these pairs."""
     energy = 0.0
     fsum = 0.0
     kr2 = 0.0
-    ncon = 0
-    for c in range(pi.shape[0]):
+    ncon = 0.0
+    v00 = v01 = v02 = v10 = v11 = v12 = v20 = v21 = v22 = 0.0  # in registers, not in a shared array
+    for c in range(lo, hi):
         a = pi[c]
         b = pj[c]
-        x, y, z = _sep(s, cell, shift, a, b, c)
-        r2 = x * x + y * y + z * z
-        rsum = radii[a] + radii[b]
-        if r2 >= rsum * rsum:
+        hit, x, y, z, r2, nx, ny, nz, f, k, e = _pair(s, cell, shift, e_star, r_star, radii, a, b, c)
+        if not hit:
             continue
-        r = np.sqrt(r2)
-        delta = rsum - r
-        if r > 1e-12 * rsum:
-            nx, ny, nz = x / r, y / r, z / r
-        else:  # coincident centres: any direction is a valid normal; choose x
-            nx, ny, nz = 1.0, 0.0, 0.0
-        f = _hertz_force(delta, e_star[c], r_star[c])
-        k = _hertz_stiffness(delta, e_star[c], r_star[c])
-        energy += _hertz_energy(delta, e_star[c], r_star[c])
+        energy += e
         forces[a, 0] -= f * nx
         forces[a, 1] -= f * ny
         forces[a, 2] -= f * nz
         forces[b, 0] += f * nx
         forces[b, 1] += f * ny
         forces[b, 2] += f * nz
-        virial[0, 0] += f * nx * x
-        virial[0, 1] += f * nx * y
-        virial[0, 2] += f * nx * z
-        virial[1, 0] += f * ny * x
-        virial[1, 1] += f * ny * y
-        virial[1, 2] += f * ny * z
-        virial[2, 0] += f * nz * x
-        virial[2, 1] += f * nz * y
-        virial[2, 2] += f * nz * z
+        v00 += f * nx * x
+        v01 += f * nx * y
+        v02 += f * nx * z
+        v10 += f * ny * x
+        v11 += f * ny * y
+        v12 += f * ny * z
+        v20 += f * nz * x
+        v21 += f * nz * y
+        v22 += f * nz * z
         count[a] += 1
         count[b] += 1
         ksum[a] += k
         ksum[b] += k
         fsum += f
         kr2 += k * r2
-        ncon += 1
-    return energy, fsum, kr2, ncon
+        ncon += 1.0
+    out[0] = energy
+    out[1] = fsum
+    out[2] = kr2
+    out[3] = ncon
+    out[4] = v00
+    out[5] = v01
+    out[6] = v02
+    out[7] = v10
+    out[8] = v11
+    out[9] = v12
+    out[10] = v20
+    out[11] = v21
+    out[12] = v22
+
+
+@numba.njit(cache=True)
+def _evaluate(s, cell, pi, pj, shift, e_star, r_star, radii, forces, virial, count, ksum):
+    out = np.empty(13)
+    _accumulate(s, cell, pi, pj, shift, e_star, r_star, radii, 0, pi.shape[0], forces, count, ksum, out)
+    for t in range(9):
+        virial[t // 3, t % 3] += out[4 + t]
+    return out[0], out[1], out[2], int(out[3])
+
+
+#: pair-list chunks of :func:`_evaluate_chunked` (fixed, so the summation order, and the result to the last
+#: bit, does not depend on how many threads run them)
+PAIR_CHUNKS = 4
+
+
+@numba.njit(cache=True, parallel=True)
+def _evaluate_chunked(s, cell, pi, pj, shift, e_star, r_star, radii, forces, virial, count, ksum,
+                      fb, cb, kb, sums):
+    """:func:`_evaluate` over ``fb.shape[0]`` fixed pair chunks in parallel (numba ``prange``).
+
+    Each chunk accumulates into its own buffers (``fb`` (C, N, 3), ``cb``, ``kb``; the virial in
+    registers, so no two threads write one cache line), then the chunks are summed in chunk order
+    into ``forces``, ``count``, ``ksum`` and ``virial``. Returns (energy, sum f, sum k r^2, contacts)
+    like :func:`_evaluate`; equal to it up to the order of the floating-point sums."""
+    m = pi.shape[0]
+    nch = fb.shape[0]
+    n = s.shape[0]
+    for ch in numba.prange(nch):
+        fb[ch] = 0.0
+        cb[ch] = 0
+        kb[ch] = 0.0
+        _accumulate(s, cell, pi, pj, shift, e_star, r_star, radii, m * ch // nch, m * (ch + 1) // nch, fb[ch],
+                    cb[ch], kb[ch], sums[ch])
+    for a in numba.prange(n):
+        f0 = fb[0, a, 0]
+        f1 = fb[0, a, 1]
+        f2 = fb[0, a, 2]
+        c0 = cb[0, a]
+        k0 = kb[0, a]
+        for ch in range(1, nch):
+            f0 += fb[ch, a, 0]
+            f1 += fb[ch, a, 1]
+            f2 += fb[ch, a, 2]
+            c0 += cb[ch, a]
+            k0 += kb[ch, a]
+        forces[a, 0] = f0
+        forces[a, 1] = f1
+        forces[a, 2] = f2
+        count[a] = c0
+        ksum[a] = k0
+    tot = sums[0].copy()
+    for ch in range(1, nch):
+        for t in range(13):
+            tot[t] += sums[ch, t]
+    for t in range(9):
+        virial[t // 3, t % 3] = tot[4 + t]
+    return tot[0], tot[1], tot[2], int(tot[3])
 
 
 def evaluate(s: np.ndarray, cell: np.ndarray, nl: NeighbourList, radii: np.ndarray) -> ForceEval:

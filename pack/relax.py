@@ -12,8 +12,9 @@ on the sparse enthalpy Hessian. ``method``:
   factorised sparse Gauss–Newton Hessian of the enthalpy (:class:`_HessianPreconditioner`, refreshed
   every ``PRECOND_REFRESH`` steps) — a quasi-Newton finish that reuses one factorisation for many steps.
 - ``"lbfgs"`` (``"auto"`` for larger isotropic problems): L-BFGS to the tolerance (FIRE if its line
-  search stalls), no second-order stage. Measured, N = 4000 glass at 100 kPa (shared machine, CPU
-  time): lbfgs 31 551 iterations / 45.6 s, lbfgs+newton 29 021 / 57.1 s (6 Newton steps); at 10 MPa
+  search stalls), no second-order stage. The iterations run in compiled blocks (:mod:`pack.fused`,
+  ``FUSED_LBFGS``; 0.69 ms per iteration at N = 4000 against 1.26 ms in the Python loop). Measured
+  with the Python loop, N = 4000 glass at 100 kPa (shared machine, CPU time): lbfgs 31 551 iterations / 45.6 s, lbfgs+newton 29 021 / 57.1 s (6 Newton steps); at 10 MPa
   lbfgs+newton spent 58.2 s CPU on 11 232 iterations with 10 Newton steps, lbfgs 12 160 / ~21 s —
   each Newton step factorises ~12 000 unknowns (1.3 s and more with damping retries) while the
   L-BFGS tail from residual 1e-3 to 1e-8 takes ~1 000 steps of ~1.3 ms.
@@ -80,6 +81,8 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from emt import Grain
+from pack.fused import (ARMIJO_C1, BLOCK_BUDGET, BLOCK_REBUILD, BLOCK_STALLED, LINE_SEARCH_HALVINGS,
+                        WOLFE_DELTA, _dot, _max_force, lbfgs_block)
 from pack.forces import ForceEval, cell_basis, cell_gradient, contact_arrays, enthalpy_hessian, evaluate
 from pack.generate import as_grains
 from pack.linalg import SymmetricLU
@@ -227,6 +230,8 @@ NEWTON_MAX_STEPS = 40
 LINE_SEARCH_NOISE = 1e-12
 #: L-BFGS memory (pairs).
 LBFGS_MEMORY = 10
+#: run L-BFGS iterations in compiled blocks (:mod:`pack.fused`); False = the Python iteration (reference)
+FUSED_LBFGS = True
 #: L-BFGS switches to the Hessian preconditioner (:class:`_HessianPreconditioner`) below this quick
 #: residual (0: never), refactorises it every PRECOND_REFRESH steps, with shift mu = PRECOND_SHIFT.
 PRECOND_SWITCH = 1e-1
@@ -245,19 +250,11 @@ OVERSHOOT_START_RESIDUAL = 1.0
 STAGE_FORCE_TOL = 1e-1
 STAGE_PRESSURE_TOL = 1e-2
 #: Packs with at least this many grains are relaxed with the grains in spatial order (:func:`_spatial_order`);
-#: smaller ones fit in cache and keep their order (and exactly their arithmetic).
-SPATIAL_SORT_MIN_GRAINS = 8000
+#: smaller ones fit in cache and keep their order (and exactly their arithmetic). Measured at N = 4000
+#: (serial force loop): 0.52 ms per evaluation in random order, 0.41 ms in bin order.
+SPATIAL_SORT_MIN_GRAINS = 1000
 #: Verlet skin as a fraction of the mean diameter.
 SKIN_FRACTION = 0.2
-
-
-@numba.njit(cache=True)
-def _dot(a, b):
-    """a . b without BLAS (multi-threaded BLAS dot/gemm spin-waits on a loaded machine: measured 4x CPU at N = 4000)."""
-    acc = 0.0
-    for t in range(a.shape[0]):
-        acc += a[t] * b[t]
-    return acc
 
 
 @numba.njit(cache=True)
@@ -268,18 +265,6 @@ def _rows_times(x, m):
         for k in range(3):
             out[a, k] = x[a, 0] * m[0, k] + x[a, 1] * m[1, k] + x[a, 2] * m[2, k]
     return out
-
-
-@numba.njit(cache=True)
-def _max_force(forces, count, min_contacts):
-    """max |f_i|^2 over grains with at least ``min_contacts`` contacts (-1 if none)."""
-    best = -1.0
-    for a in range(forces.shape[0]):
-        if count[a] >= min_contacts:
-            v = forces[a, 0] ** 2 + forces[a, 1] ** 2 + forces[a, 2] ** 2
-            if v > best:
-                best = v
-    return best
 
 
 @numba.njit(cache=True)
@@ -328,7 +313,7 @@ def _spatial_order(s: np.ndarray) -> np.ndarray:
     """Permutation putting grains in lexicographic order of bins of ~2 diameters (fractional coordinates).
 
     Measured at N = 16 000: the force loop took 3.4 ms per evaluation in the generator's random order
-    (cache misses on the partner grain), 7.5x its time at N = 4000 for 4x the pairs."""
+    (cache misses on the partner grain), 7.5x its time at N = 4000 for 4x the pairs; 2.0 ms in bin order."""
     n = s.shape[0]
     nb = max(1, int(round(n ** (1.0 / 3.0) / 2.5)))
     w = s - np.floor(s)
@@ -850,113 +835,218 @@ def _lbfgs(sysm: _System, force_tol, pressure_tol, budget, L, record, it0, switc
     per-grain-stiffness H0 was measured slower near jamming (N = 1000 glass at 100 kPa: 77 000 vs
     28 500 iterations; it speeds up compaction creep instead of convergence).
 
+    Iterations run in blocks inside one compiled call (:func:`pack.fused.lbfgs_block`, when
+    ``FUSED_LBFGS`` and no Hessian preconditioner); an iteration whose trial step needs a neighbour-list
+    rebuild, and every iteration of ``lbfgs+hessian``, runs in Python (:func:`_lbfgs_python_step`, the
+    same algorithm).
+
     status: "converged", "handover" (residual below ``switch``: Newton should finish), "stalled" or "budget".
     """
     n = len(sysm.radii)
     ncell = sysm.basis.shape[0]
     dbar = float(2.0 * np.mean(sysm.radii))
     f0 = sysm.p_t * dbar * dbar
-    e_scale = f0 * dbar
     cap = LBFGS_MAX_STEP * float(np.min(sysm.radii)) / dbar
-    ev = sysm.evaluate()
-
-    def grad(e_):
-        g = np.empty(3 * n + ncell)
-        g[: 3 * n] = -e_.forces.ravel() / f0
-        if ncell:
-            g[3 * n:] = -sysm.cell_force(e_) / (L * f0)
-        return g
-
-    g = grad(ev)
-    quick = sysm.quick_residual(ev)
-    pre, pre_age = None, 0
-    mem_s = np.zeros((LBFGS_MEMORY, g.size))
-    mem_y = np.zeros((LBFGS_MEMORY, g.size))
-    mem_rho = np.zeros(LBFGS_MEMORY)
-    head, count = 0, 0
+    st = _LbfgsState(sysm.evaluate(), n, ncell, L, f0, sysm)
+    fused = FUSED_LBFGS and precond <= 0
     status = "budget"
     k = 0
     while k < budget:
         if deadline is not None and time.perf_counter() > deadline:
             break
-        # two-loop recursion (circular memory), H0 = gamma I
-        if count:
-            last = (head - 1) % LBFGS_MEMORY
-            gamma = _dot(mem_s[last], mem_y[last]) / _dot(mem_y[last], mem_y[last])
-        else:
-            gamma = cap / max(float(np.abs(g).max()), 1e-300)
-        if pre is None and precond > 0 and quick <= precond:
-            pre, pre_age = _HessianPreconditioner(sysm, ev, L, f0, dbar, PRECOND_SHIFT), 0
-        if pre is not None:
-            qv, alphas = _two_loop_first(g, mem_s, mem_y, mem_rho, count, head)
-            r = _two_loop_second(pre.apply(qv, gamma), alphas, mem_s, mem_y, mem_rho, count, head)
-        else:
-            r = _two_loop(g, mem_s, mem_y, mem_rho, count, head, gamma)
-        p = -r
-        slope = _dot(g, p)
-        if not slope < 0:  # not a descent direction: restart memory with steepest descent
-            count = 0
-            pre = None
-            p = -g * (cap / max(float(np.abs(g).max()), 1e-300))
-            slope = _dot(g, p)
-        biggest = float(np.abs(p).max())
-        if biggest > cap:
-            p *= cap / biggest
-            slope *= cap / biggest
-        step = 1.0
-        u_old, v_old = ev.energy, sysm.volume
-        noise = LINE_SEARCH_NOISE * (abs(u_old) + sysm.p_t * v_old) / e_scale
-        accepted = False
-        for _ls in range(30):
-            s_old, cell_old, nl_old = sysm.s.copy(), sysm.cell.copy(), sysm.nl
-            _apply(sysm, step * p, n, ncell, dbar, L)
-            sysm.maybe_rebuild()
-            ev_new = sysm.evaluate()
-            dh = ((ev_new.energy - u_old) + sysm.p_t * (sysm.volume - v_old)) / e_scale
-            if np.isfinite(dh) and dh <= 1e-4 * step * slope:
-                accepted = True
+        check = True
+        if fused:
+            code, k = st.run_block(sysm, k, budget, cap, dbar, force_tol, switch)
+            if code == BLOCK_BUDGET:
                 break
-            if np.isfinite(dh) and abs(dh) <= noise:
-                # enthalpy change below its round-off: decide on the directional derivative instead
-                # (approximate Wolfe condition, Hager & Zhang 2005, SIAM J. Optim. 16, 170, eq. 4.1)
-                g_try = grad(ev_new)
-                if _dot(g_try, p) <= (2.0 * 0.1 - 1.0) * slope:
-                    accepted = True
+            if code == BLOCK_STALLED:
+                k += 1
+                status = "stalled"
+                break
+            if code == BLOCK_REBUILD:  # this one iteration in Python, which rebuilds the list at the trial point
+                ok = _lbfgs_python_step(sysm, st, cap, dbar, precond)
+                k += 1
+                if not ok:
+                    status = "stalled"
                     break
-            sysm.s, sysm.cell, sysm.nl = s_old, cell_old, nl_old
-            step *= 0.5
-        k += 1
-        if not accepted:
-            status = "stalled"
-            break
-        g_new = grad(ev_new)
-        s_vec = step * p
-        y_vec = g_new - g
-        sy = _dot(s_vec, y_vec)
-        if sy > 1e-12 * _dot(y_vec, y_vec) and sy > 0:
-            mem_s[head] = s_vec
-            mem_y[head] = y_vec
-            mem_rho[head] = 1.0 / sy
-            head = (head + 1) % LBFGS_MEMORY
-            count = min(count + 1, LBFGS_MEMORY)
-        ev, g = ev_new, g_new
-        pres = sysm.pressure_residual(ev)
-        quick = sysm.quick_residual(ev)
-        if pre is not None:
-            pre_age += 1
-            if pre_age >= PRECOND_REFRESH:
-                pre = None
-        near = quick <= switch and pres <= 10 * switch
-        if k % HISTORY_EVERY == 0 or near or quick <= force_tol:
+                st.sync_to_kernel()
+                check = k % HISTORY_EVERY == 0 or st.quick <= force_tol or (
+                    st.quick <= switch and st.pres <= 10 * switch)
+        else:
+            ok = _lbfgs_python_step(sysm, st, cap, dbar, precond)
+            k += 1
+            if not ok:
+                status = "stalled"
+                break
+            check = k % HISTORY_EVERY == 0 or st.quick <= force_tol or (st.quick <= switch and st.pres <= 10 * switch)
+        if check:
+            ev = st.ev
+            near = st.quick <= switch and st.pres <= 10 * switch
             res, _ = sysm.residual(ev)
             record(it0 + k, "lbfgs", res, ev)
-            if res <= force_tol and pres <= pressure_tol:
+            if res <= force_tol and st.pres <= pressure_tol:
                 status = "converged"
                 break
             if near:
                 status = "handover"
                 break
-    return k, ev, status
+    return k, st.ev, status
+
+
+class _LbfgsState:
+    """The L-BFGS state shared by the compiled block and the Python iteration: evaluation, gradient, memory.
+
+    ``ev`` (a :class:`ForceEval`) is materialised from the kernel buffers on demand."""
+
+    def __init__(self, ev: ForceEval, n: int, ncell: int, L: float, f0: float, sysm: _System):
+        self.n, self.ncell, self.L, self.f0 = n, ncell, L, f0
+        self.mem_s = np.zeros((LBFGS_MEMORY, 3 * n + ncell))
+        self.mem_y = np.zeros((LBFGS_MEMORY, 3 * n + ncell))
+        self.mem_rho = np.zeros(LBFGS_MEMORY)
+        self.ring = np.zeros(2, np.int64)  # head, count
+        # Gram data of the compiled block (pack.fused.lbfgs_block), rebuilt there when self.fresh
+        self.gram = (np.zeros((LBFGS_MEMORY, LBFGS_MEMORY)), np.zeros((LBFGS_MEMORY, LBFGS_MEMORY)),
+                     np.zeros(LBFGS_MEMORY), np.zeros(LBFGS_MEMORY))
+        self.fresh = True
+        self.pre, self.pre_age = None, 0
+        self.sysm = sysm
+        self._set_ev(ev)
+
+    def grad(self, e_: ForceEval) -> np.ndarray:
+        g = np.empty(3 * self.n + self.ncell)
+        g[: 3 * self.n] = -e_.forces.ravel() / self.f0
+        if self.ncell:
+            g[3 * self.n:] = -self.sysm.cell_force(e_) / (self.L * self.f0)
+        return g
+
+    def _set_ev(self, ev: ForceEval):
+        self._ev = ev
+        self.g = self.grad(ev)
+        self.fresh = True
+        self.quick = self.sysm.quick_residual(ev)
+        self.pres = self.sysm.pressure_residual(ev)
+        self.buffers = None  # kernel buffers are rebuilt from ev when the kernel runs next
+
+    @property
+    def ev(self) -> ForceEval:
+        if self._ev is None:
+            b = self.buffers
+            self._ev = ForceEval(b["forces"].copy(), float(b["scal"][0]), b["virial"].copy(), b["count"].copy(),
+                                 b["ksum"].copy(), int(b["scal"][3]), float(b["scal"][1]), float(b["scal"][2]))
+        return self._ev
+
+    def sync_to_kernel(self):
+        """After a Python iteration: the kernel buffers are stale (rebuilt on the next block)."""
+        self.buffers = None
+
+    def run_block(self, sysm: _System, k: int, kmax: int, cap: float, dbar: float, force_tol: float, switch: float):
+        if self.buffers is None:
+            ev = self._ev
+            self.buffers = dict(forces=np.ascontiguousarray(ev.forces, float).copy(), virial=ev.virial.copy(),
+                                count=ev.contacts_per_grain.astype(np.int64).copy(), ksum=ev.stiffness_sum.copy(),
+                                scal=np.array([ev.energy, ev.force_sum, ev.cell_stiffness, ev.n_contacts,
+                                               sysm.volume]))
+        b = self.buffers
+        nl = sysm.nl
+        s = np.ascontiguousarray(sysm.s, float).copy()
+        cell = sysm.cell.copy()
+        inv_cell = sysm.inv_cell.copy()
+        code, k = lbfgs_block(s, cell, inv_cell, nl.i, nl.j, nl.shift, nl.e_star, nl.r_star, sysm.radii, nl.s_ref,
+                              np.linalg.inv(nl.cell_ref), nl.skin, nl.reach, sysm.target, sysm.p_t, sysm.basis,
+                              self.f0, self.L, dbar, cap, LINE_SEARCH_NOISE, RATTLER_MIN_CONTACTS,
+                              b["forces"], b["virial"], b["count"], b["ksum"], b["scal"], self.g, self.mem_s,
+                              self.mem_y, self.mem_rho, self.ring, *self.gram, self.fresh, k, kmax, HISTORY_EVERY,
+                              force_tol, switch)
+        self.fresh = False
+        sysm.s = s
+        sysm.cell = cell
+        self._ev = None
+        self.quick, self.pres = _block_residuals(b, sysm)
+        return code, k
+
+
+def _block_residuals(b, sysm: _System):
+    from pack.fused import _residuals
+
+    return _residuals(b["forces"], b["count"], b["virial"], b["scal"], sysm.target, sysm.p_t, sysm.basis,
+                      RATTLER_MIN_CONTACTS)
+
+
+def _lbfgs_python_step(sysm: _System, st: _LbfgsState, cap: float, dbar: float, precond: float) -> bool:
+    """One L-BFGS iteration in Python on ``st`` (the algorithm of :func:`pack.fused.lbfgs_block`, plus the
+    neighbour-list rebuild at a trial point and the optional Hessian preconditioner). False if the
+    line search failed."""
+    n, ncell, L, f0 = st.n, st.ncell, st.L, st.f0
+    e_scale = f0 * dbar
+    ev, g = st.ev, st.g
+    mem_s, mem_y, mem_rho = st.mem_s, st.mem_y, st.mem_rho
+    head, count = int(st.ring[0]), int(st.ring[1])
+    if count:
+        last = (head - 1) % LBFGS_MEMORY
+        gamma = _dot(mem_s[last], mem_y[last]) / _dot(mem_y[last], mem_y[last])
+    else:
+        gamma = cap / max(float(np.abs(g).max()), 1e-300)
+    if st.pre is None and precond > 0 and st.quick <= precond:
+        st.pre, st.pre_age = _HessianPreconditioner(sysm, ev, L, f0, dbar, PRECOND_SHIFT), 0
+    if st.pre is not None:
+        qv, alphas = _two_loop_first(g, mem_s, mem_y, mem_rho, count, head)
+        r = _two_loop_second(st.pre.apply(qv, gamma), alphas, mem_s, mem_y, mem_rho, count, head)
+    else:
+        r = _two_loop(g, mem_s, mem_y, mem_rho, count, head, gamma)
+    p = -r
+    slope = _dot(g, p)
+    if not slope < 0:  # not a descent direction: restart memory with steepest descent
+        count = 0
+        st.pre = None
+        p = -g * (cap / max(float(np.abs(g).max()), 1e-300))
+        slope = _dot(g, p)
+    biggest = float(np.abs(p).max())
+    if biggest > cap:
+        p *= cap / biggest
+        slope *= cap / biggest
+    step = 1.0
+    u_old, v_old = ev.energy, sysm.volume
+    noise = LINE_SEARCH_NOISE * (abs(u_old) + sysm.p_t * v_old) / e_scale
+    accepted = False
+    for _ls in range(LINE_SEARCH_HALVINGS):
+        s_old, cell_old, nl_old = sysm.s.copy(), sysm.cell.copy(), sysm.nl
+        _apply(sysm, step * p, n, ncell, dbar, L)
+        sysm.maybe_rebuild()
+        ev_new = sysm.evaluate()
+        dh = ((ev_new.energy - u_old) + sysm.p_t * (sysm.volume - v_old)) / e_scale
+        if np.isfinite(dh) and dh <= ARMIJO_C1 * step * slope:
+            accepted = True
+            break
+        if np.isfinite(dh) and abs(dh) <= noise:
+            # enthalpy change below its round-off: decide on the directional derivative instead
+            # (approximate Wolfe condition, Hager & Zhang 2005, SIAM J. Optim. 16, 170, eq. 4.1)
+            g_try = st.grad(ev_new)
+            if _dot(g_try, p) <= (2.0 * WOLFE_DELTA - 1.0) * slope:
+                accepted = True
+                break
+        sysm.s, sysm.cell, sysm.nl = s_old, cell_old, nl_old
+        step *= 0.5
+    st.ring[1] = count
+    if not accepted:
+        return False
+    g_new = st.grad(ev_new)
+    s_vec = step * p
+    y_vec = g_new - g
+    sy = _dot(s_vec, y_vec)
+    if sy > 1e-12 * _dot(y_vec, y_vec) and sy > 0:
+        mem_s[head] = s_vec
+        mem_y[head] = y_vec
+        mem_rho[head] = 1.0 / sy
+        head = (head + 1) % LBFGS_MEMORY
+        count = min(count + 1, LBFGS_MEMORY)
+    st.ring[0], st.ring[1] = head, count
+    st._set_ev(ev_new)
+    if st.pre is not None:
+        st.pre_age += 1
+        if st.pre_age >= PRECOND_REFRESH:
+            st.pre = None
+    return True
+
 
 def _linear_solve(a: sp.csc_matrix, g: np.ndarray) -> np.ndarray:
     """Newton step -A^{-1} g: sparse LU (SuperLU in METIS nested-dissection order, :mod:`pack.linalg`) up to

@@ -15,7 +15,9 @@ Examples
 
 from __future__ import annotations
 
+import functools
 import json
+import multiprocessing
 import os
 import sys
 import time
@@ -30,6 +32,27 @@ __all__ = ["SweepResult", "sweep", "Progress", "default_workers"]
 
 def _square(x):  # used by the module doctest (a picklable module-level function)
     return x * x
+
+
+def _one_numba_thread() -> None:
+    """Worker set-up: one numba thread per worker process. The pool or cluster already spreads the cases
+    over the cores; numba's own threads on top (the pack force loop, :mod:`pack.fused`) would
+    oversubscribe them. Results do not depend on the thread count (fixed summation chunks)."""
+    try:
+        import numba
+    except ImportError:  # pragma: no cover - numba is a dependency
+        return
+    numba.set_num_threads(1)
+
+
+def _single_threaded(compute: Callable[[Any], Any], case: Any) -> Any:
+    _one_numba_thread()
+    return compute(case)
+
+
+#: Start method of the local pool. "spawn", not "fork": numba's OpenMP threads (pack.fused) make a
+#: forked child unsafe once the parent has run a parallel kernel (GNU OpenMP terminates it).
+POOL_START_METHOD = "spawn"
 
 
 def default_workers() -> int:
@@ -176,7 +199,8 @@ def sweep(
         label = f"dask({client.scheduler.address})"
         try:
             with client.as_current():
-                futures = {client.submit(compute, cases[i], pure=False): i for i in todo}
+                task = functools.partial(_single_threaded, compute)
+                futures = {client.submit(task, cases[i], pure=False): i for i in todo}
                 for fut in dask_completed(list(futures)):
                     land(futures[fut], fut.result())
         finally:
@@ -193,7 +217,8 @@ def sweep(
                 land(i, compute(cases[i]))
         else:
             label = f"local-pool({n})"
-            with ProcessPoolExecutor(max_workers=n) as pool:
+            with ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context(POOL_START_METHOD),
+                                     initializer=_one_numba_thread) as pool:
                 futures = {pool.submit(compute, cases[i]): i for i in todo}
                 for fut in as_completed(futures):
                     land(futures[fut], fut.result())

@@ -1,0 +1,511 @@
+"""Fused L-BFGS iteration block for the frictionless enthalpy (one numba call runs many iterations).
+
+:func:`pack.relax.compress` spends nearly all its time in L-BFGS iterations. In the Python loop of
+:func:`pack.relax._lbfgs` an iteration at N = 4000 took 1.26 ms, of which the force loop was 0.45 ms;
+the rest was Python work per iteration (array temporaries, the two-loop call, the line-search
+bookkeeping, the neighbour-list check, the residuals). :func:`lbfgs_block` runs the same algorithm —
+Nocedal & Wright, Numerical Optimization (2nd ed. 2006), Algorithm 7.4 with H0 = gamma I, Armijo
+backtracking (Algorithm 3.1) and the approximate-Wolfe acceptance below the round-off of the enthalpy
+(Hager & Zhang 2005, SIAM J. Optim. 16, 170, eq. 4.1) — entirely in compiled code. It returns to
+Python only for what Python does better or rarely:
+
+- every ``history_every`` iterations (history, progress, the full rattler-aware residual);
+- when the quick residual says the caller should check for convergence or hand over to Newton;
+- when a trial step would leave the neighbour list's skin (the caller then runs that one iteration in
+  Python, where the list is rebuilt);
+- when the line search fails.
+
+Three things make the compiled iteration cheaper than a transcription of the Python one:
+
+- the direction uses the compact form of the L-BFGS matrix (Byrd, Nocedal & Schnabel 1994), which
+  reads the memory twice per iteration instead of 4m times (:func:`lbfgs_block`);
+- the force loop runs over ``PAIR_CHUNKS`` fixed chunks of the pair list in parallel numba threads
+  (:func:`pack.forces._evaluate_chunked`);
+- an accepted step swaps the current and trial buffers instead of copying them.
+
+Measured on the 2-core machine, N = 4000 glass at 100 kPa, final stage: 0.69 ms per iteration
+(1.26 ms in the Python loop).
+
+Arithmetic: sequential IEEE order everywhere (no fastmath), and the chunks are fixed, not per thread:
+the numbers do not depend on the thread count or the CPU's vector width. They differ from the Python
+loop's by round-off (another order of sums, the compact form, the adjugate 3x3 inverse), and because
+the final rearrangements of a pack near jamming are chaotic, a run's iteration count, and the jammed
+state it reaches, changes with any change of round-off (Z to ~0.01, phi to a few 1e-3).
+
+Threads: numba's OpenMP layer does not survive ``fork()`` after a parallel kernel ran (GNU OpenMP
+terminates the child); process pools must start workers with "spawn" or "forkserver", as
+:mod:`validation.sweep` does, or set ``NUMBA_THREADING_LAYER=workqueue`` (fork-safe, slower).
+
+State it works on (all in place): fractional coordinates ``s`` (N, 3), ``cell`` (3, 3) [m] and its
+inverse, the current evaluation (``forces`` (N, 3) [N], ``virial`` (3, 3) [N m], contacts per grain,
+stiffness sums, and ``scal`` = [energy U [J], sum f_c [N], sum k_c |d_c|^2 [N m], number of contacts,
+volume [m^3]]), the reduced gradient ``g``, and the circular L-BFGS memory (``mem_s``, ``mem_y``,
+``mem_rho``, ``ring`` = [head, count]) with its Gram data (``sy``, ``yy``, ``av``, ``bv``).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from pack.forces import PAIR_CHUNKS, _evaluate_chunked
+
+__all__ = ["lbfgs_block", "BLOCK_BUDGET", "BLOCK_CHECK", "BLOCK_REBUILD", "BLOCK_STALLED"]
+
+#: the iteration budget of the block is used up
+BLOCK_BUDGET = 0
+#: a history step, or the quick residual is below the force tolerance or the hand-over threshold
+BLOCK_CHECK = 1
+#: a trial step would leave the neighbour list's skin; nothing of this iteration was applied
+BLOCK_REBUILD = 2
+#: the line search failed (30 halvings); nothing of this iteration was applied
+BLOCK_STALLED = 3
+
+#: Armijo sufficient-decrease constant c1 (Nocedal & Wright 2006, eq. 3.4)
+ARMIJO_C1 = 1e-4
+#: approximate-Wolfe constant delta of Hager & Zhang 2005 (eq. 4.1: (2 delta - 1) phi'(0) >= phi'(a))
+WOLFE_DELTA = 0.1
+#: line-search halvings before the step is declared failed
+LINE_SEARCH_HALVINGS = 30
+
+
+@numba.njit(cache=True)
+def _inv3(c, out):
+    """Inverse of a 3x3 matrix by the adjugate; returns |det c|."""
+    a00 = c[1, 1] * c[2, 2] - c[1, 2] * c[2, 1]
+    a01 = c[0, 2] * c[2, 1] - c[0, 1] * c[2, 2]
+    a02 = c[0, 1] * c[1, 2] - c[0, 2] * c[1, 1]
+    det = c[0, 0] * a00 + c[1, 0] * a01 + c[2, 0] * a02
+    out[0, 0] = a00 / det
+    out[0, 1] = a01 / det
+    out[0, 2] = a02 / det
+    out[1, 0] = (c[1, 2] * c[2, 0] - c[1, 0] * c[2, 2]) / det
+    out[1, 1] = (c[0, 0] * c[2, 2] - c[0, 2] * c[2, 0]) / det
+    out[1, 2] = (c[0, 2] * c[1, 0] - c[0, 0] * c[1, 2]) / det
+    out[2, 0] = (c[1, 0] * c[2, 1] - c[1, 1] * c[2, 0]) / det
+    out[2, 1] = (c[0, 1] * c[2, 0] - c[0, 0] * c[2, 1]) / det
+    out[2, 2] = (c[0, 0] * c[1, 1] - c[0, 1] * c[1, 0]) / det
+    return abs(det)
+
+
+@numba.njit(cache=True)
+def _gradient(forces, virial, volume, target, basis, f0, L, g):
+    """Reduced enthalpy gradient: -f / f0 per position, (V sigma_t - virial) : B_m / (L f0) per cell strain."""
+    n = forces.shape[0]
+    for a in range(n):
+        g[3 * a] = -forces[a, 0] / f0
+        g[3 * a + 1] = -forces[a, 1] / f0
+        g[3 * a + 2] = -forces[a, 2] / f0
+    for m in range(basis.shape[0]):
+        acc = 0.0
+        for a in range(3):
+            for b in range(3):
+                acc += (volume * target[a, b] - virial[a, b]) * basis[m, a, b]
+        g[3 * n + m] = acc / (L * f0)
+
+
+@numba.njit(cache=True)
+def _max_force(forces, count, min_contacts):
+    """max |f_i|^2 over grains with at least ``min_contacts`` contacts (-1 if none)."""
+    best = -1.0
+    for a in range(forces.shape[0]):
+        if count[a] >= min_contacts:
+            v = forces[a, 0] ** 2 + forces[a, 1] ** 2 + forces[a, 2] ** 2
+            if v > best:
+                best = v
+    return best
+
+
+@numba.njit(cache=True)
+def _residuals(forces, count, virial, scal, target, p_t, basis, min_contacts):
+    """(quick force residual, pressure residual), as ``_System.quick_residual`` / ``pressure_residual``."""
+    ncon = scal[3]
+    quick = np.inf
+    if ncon > 0 and scal[1] > 0:
+        mean_force = scal[1] / ncon
+        best = _max_force(forces, count, min_contacts)
+        if best >= 0:
+            quick = np.sqrt(best) / mean_force
+    if basis.shape[0] == 0:
+        return quick, 0.0
+    vol = scal[4]
+    worst = abs((virial[0, 0] / vol + virial[1, 1] / vol + virial[2, 2] / vol) / 3.0 - p_t)
+    for m in range(basis.shape[0]):
+        acc = 0.0
+        for a in range(3):
+            for b in range(3):
+                acc += (virial[a, b] / vol - target[a, b]) * basis[m, a, b]
+        if abs(acc) > worst:
+            worst = abs(acc)
+    return quick, worst / p_t
+
+
+@numba.njit(cache=True)
+def _dot(a, b):
+    """a . b in sequential order, without BLAS (multi-threaded BLAS dot spin-waits on a loaded machine:
+    measured 4x CPU at N = 4000; and its summation order depends on the CPU's vector width)."""
+    acc = 0.0
+    for t in range(a.shape[0]):
+        acc += a[t] * b[t]
+    return acc
+
+
+@numba.njit(cache=True)
+def _absmax(a):
+    best = 0.0
+    for t in range(a.shape[0]):
+        v = abs(a[t])
+        if v > best:
+            best = v
+    return best
+
+
+#: fixed chunks of the vector passes over the unknowns (parallel; the chunk count, not the thread count,
+#: fixes the summation order, so results do not depend on the number of threads)
+VECTOR_CHUNKS = 4
+
+
+@numba.njit(cache=True)
+def _gram(mem_s, mem_y, g, slots, sy, yy, a, b):
+    """From scratch over the stored slots: sy[i, j] = s_i . y_j, yy[i, j] = y_i . y_j, a = S^T g, b = Y^T g."""
+    nd = g.shape[0]
+    m = slots.shape[0]
+    nch = VECTOR_CHUNKS
+    part = np.zeros((nch, 2 * m * m + 2 * m))
+    for ch in range(nch):
+        lo = nd * ch // nch
+        hi = nd * (ch + 1) // nch
+        pc = part[ch]
+        for t in range(lo, hi):
+            gt = g[t]
+            for ii in range(m):
+                si = mem_s[slots[ii], t]
+                yi = mem_y[slots[ii], t]
+                pc[2 * m * m + ii] += si * gt
+                pc[2 * m * m + m + ii] += yi * gt
+                for jj in range(m):
+                    yj = mem_y[slots[jj], t]
+                    pc[ii * m + jj] += si * yj
+                    pc[m * m + ii * m + jj] += yi * yj
+    tot = part[0].copy()
+    for ch in range(1, nch):
+        tot += part[ch]
+    for ii in range(m):
+        a[slots[ii]] = tot[2 * m * m + ii]
+        b[slots[ii]] = tot[2 * m * m + m + ii]
+        for jj in range(m):
+            sy[slots[ii], slots[jj]] = tot[ii * m + jj]
+            yy[slots[ii], slots[jj]] = tot[m * m + ii * m + jj]
+
+
+@numba.njit(cache=True)
+def _axpy2(p, c1, x, c2, y):
+    """p -= c1 x + c2 y (an elementwise loop LLVM vectorises)."""
+    for t in range(p.shape[0]):
+        p[t] -= c1 * x[t] + c2 * y[t]
+
+
+@numba.njit(cache=True)
+def _direction(g, gamma, mem_s, mem_y, slots, cs, cy, p):
+    """p = -(gamma g + sum_i cs_i s_i + cy_i y_i); returns (g . p, max |p|).
+
+    Serial on purpose: these passes are bound by the memory traffic (2m rows of the memory), and a
+    second thread measured slower (N = 4000: 0.11 ms with 2 threads against 0.06 ms serial)."""
+    nd = g.shape[0]
+    for t in range(nd):
+        p[t] = -gamma * g[t]
+    for ii in range(slots.shape[0]):
+        k = slots[ii]
+        _axpy2(p, cs[k], mem_s[k], cy[k], mem_y[k])
+    return _dot(g, p), _absmax(p)
+
+
+@numba.njit(cache=True, parallel=True)
+def _trial(s, inv_cell, p, step, dbar, s_try, cell_try, s_ref):
+    """s_try = s + (step p dbar) @ inv_cell; returns max |s_try - s_ref|^2 in cell_try's metric [m^2]."""
+    n = s.shape[0]
+    nch = VECTOR_CHUNKS
+    part = np.zeros(nch)
+    for ch in numba.prange(nch):
+        lo = n * ch // nch
+        hi = n * (ch + 1) // nch
+        best = 0.0
+        for a in range(lo, hi):
+            d0 = (step * p[3 * a]) * dbar
+            d1 = (step * p[3 * a + 1]) * dbar
+            d2 = (step * p[3 * a + 2]) * dbar
+            for c in range(3):
+                s_try[a, c] = s[a, c] + (d0 * inv_cell[0, c] + d1 * inv_cell[1, c] + d2 * inv_cell[2, c])
+            e0 = s_try[a, 0] - s_ref[a, 0]
+            e1 = s_try[a, 1] - s_ref[a, 1]
+            e2 = s_try[a, 2] - s_ref[a, 2]
+            x = e0 * cell_try[0, 0] + e1 * cell_try[1, 0] + e2 * cell_try[2, 0]
+            y = e0 * cell_try[0, 1] + e1 * cell_try[1, 1] + e2 * cell_try[2, 1]
+            z = e0 * cell_try[0, 2] + e1 * cell_try[1, 2] + e2 * cell_try[2, 2]
+            v = x * x + y * y + z * z
+            if v > best:
+                best = v
+        part[ch] = best
+    return part.max()
+
+
+@numba.njit(cache=True)
+def _memory_pass(g, g_new, p, step, mem_s, mem_y, slots, h, store, a, b, sy_col, yy_col):
+    """After an accepted step, for the stored pairs in ``slots`` (h excluded): sy_col = S^T y and
+    yy_col = Y^T y with y = g_new - g, as differences of the new inner products a = S^T g_new,
+    b = Y^T g_new and the old ones held in a, b on entry (one read of the memory instead of two);
+    then a, b hold the new ones. When ``store``, the pair s = step p, y goes to slot h, with a[h] = s . g_new,
+    b[h] = y . g_new, sy_col[h] = s . y and yy_col[h] = y . y. Serial, like :func:`_direction`."""
+    nd = g.shape[0]
+    for ii in range(slots.shape[0]):
+        k = slots[ii]
+        an = _dot(mem_s[k], g_new)
+        bn = _dot(mem_y[k], g_new)
+        sy_col[k] = an - a[k]
+        yy_col[k] = bn - b[k]
+        a[k] = an
+        b[k] = bn
+    if store:
+        rs = mem_s[h]
+        ry = mem_y[h]
+        for t in range(nd):
+            rs[t] = step * p[t]
+            ry[t] = g_new[t] - g[t]
+        a[h] = _dot(rs, g_new)
+        b[h] = _dot(ry, g_new)
+        sy_col[h] = _dot(rs, ry)
+        yy_col[h] = _dot(ry, ry)
+
+
+@numba.njit(cache=True)
+def _chrono(head, count, mem):
+    """Stored slots, oldest first."""
+    out = np.empty(count, np.int64)
+    for t in range(count):
+        out[t] = (head - count + t) % mem
+    return out
+
+
+@numba.njit(cache=True)
+def _compact_coefficients(sy, yy, av, bv, slots, cs, cy, zc, vc, uc):
+    """Coefficients of H g = gamma g + sum_i cs_i s_i + cy_i y_i (compact L-BFGS form, see
+    :func:`lbfgs_block`) from the Gram data; ``slots`` oldest first; zc, vc, uc are work arrays.
+    Returns gamma = s.y / y.y of the newest pair (Nocedal & Wright 2006, eq. 7.20)."""
+    m = slots.shape[0]
+    last = slots[m - 1]
+    gamma = sy[last, last] / yy[last, last]
+    for t in range(m - 1, -1, -1):  # z = R^-1 a (back substitution; R_tu = s_t . y_u, t <= u)
+        acc = av[slots[t]]
+        for u in range(t + 1, m):
+            acc -= sy[slots[t], slots[u]] * zc[u]
+        zc[t] = acc / sy[slots[t], slots[t]]
+    for t in range(m):  # v = (D + gamma Y^T Y) z - gamma b
+        acc = sy[slots[t], slots[t]] * zc[t]
+        for u in range(m):
+            acc += gamma * yy[slots[t], slots[u]] * zc[u]
+        vc[t] = acc - gamma * bv[slots[t]]
+    for t in range(m):  # u = R^-T v (forward substitution)
+        acc = vc[t]
+        for u in range(t):
+            acc -= sy[slots[u], slots[t]] * uc[u]
+        uc[t] = acc / sy[slots[t], slots[t]]
+    for t in range(m):
+        cs[slots[t]] = uc[t]
+        cy[slots[t]] = -gamma * zc[t]
+    return gamma
+
+
+@numba.njit(cache=True)
+def _commit(odd, s_out, g_out, f_out, c_out, k_out, s, g, forces, count, ksum):
+    """Copy the current point into the caller's arrays when it sits in the kernel's own buffers."""
+    if odd:
+        s_out[:] = s
+        g_out[:] = g
+        f_out[:] = forces
+        c_out[:] = count
+        k_out[:] = ksum
+
+
+@numba.njit(cache=True)
+def lbfgs_block(s, cell, inv_cell, pi, pj, shift, e_star, r_star, radii, s_ref, inv_cell_ref, skin, reach,
+                target, p_t, basis, f0, L, dbar, cap, noise_rel, min_contacts,
+                forces, virial, count, ksum, scal, g, mem_s, mem_y, mem_rho, ring, sy, yy, av, bv, fresh,
+                k, kmax, history_every, force_tol, switch):
+    """Run L-BFGS iterations k, k+1, ... until an event; returns (status, k).
+
+    The direction is the compact form of the L-BFGS inverse Hessian (Byrd, Nocedal & Schnabel 1994,
+    Math. Program. 63, 129, eq. 3.1 with H0 = gamma I; equal to the two-loop recursion in exact
+    arithmetic): with S, Y the stored pairs (oldest first), R the upper triangle of S^T Y, D its
+    diagonal, a = S^T g and b = Y^T g,
+
+        H g = gamma g + S u + gamma Y w,  w = -R^-1 a,  u = R^-T ((D + gamma Y^T Y) R^-1 a - gamma b),
+
+    so one iteration reads the memory twice (the new inner products, then the direction) in two
+    passes instead of the 4m passes of the recursion (measured at N = 4000: 0.16 ms against 0.21 ms).
+    The small Gram matrices ``sy`` (s_i . y_j), ``yy`` (y_i . y_j) and ``av`` = S^T g, ``bv`` = Y^T g
+    (indexed by memory slot) are kept up to date by the kernel and rebuilt from the memory
+    (:func:`_gram`) when ``fresh`` (after the caller changed the memory or g).
+
+    Parameters (arrays are updated in place; see the module docstring for the state)
+    ----------
+    pi, pj, shift, e_star, r_star : neighbour-list arrays (:class:`pack.neighbours.NeighbourList`).
+    s_ref, inv_cell_ref, skin [m], reach [m] : the list's reference state (half-skin rebuild rule of
+        :func:`pack.neighbours.needs_rebuild`).
+    target : (3, 3) target stress [Pa]; p_t its mean [Pa]; basis : (n_cell, 3, 3) free cell strains.
+    f0 [N], L [m / m], dbar [m] : the reduced units of :mod:`pack.relax`; cap : largest reduced step per
+        coordinate; noise_rel : ``LINE_SEARCH_NOISE``; min_contacts : grains counted by the quick residual.
+    k, kmax : iteration counter and its budget; history_every : return when k is a multiple of it.
+    force_tol, switch : return when the quick residual is <= force_tol, or <= switch with the pressure
+        residual <= 10 switch (the hand-over test of the Python loop).
+    """
+    # the current point lives in (s, g, forces, count, ksum) and the trial in the *_try buffers; an
+    # accepted step swaps the two (no copies), and _commit copies into the caller's arrays on return
+    s_out, g_out, f_out, c_out, k_out = s, g, forces, count, ksum
+    odd = False
+    n = s.shape[0]
+    nd = g.shape[0]
+    ncell = basis.shape[0]
+    mem = mem_s.shape[0]
+    e_scale = f0 * dbar
+    p = np.empty(nd)
+    g_new = np.empty(nd)
+    s_try = np.empty_like(s)
+    cell_try = np.empty((3, 3))
+    inv_try = np.empty((3, 3))
+    f_try = np.empty_like(forces)
+    vir_try = np.empty((3, 3))
+    cnt_try = np.empty_like(count)
+    k_try = np.empty_like(ksum)
+    fmat = np.empty((3, 3))
+    fb = np.empty((PAIR_CHUNKS, n, 3))
+    cb = np.empty((PAIR_CHUNKS, n), count.dtype)
+    kb = np.empty((PAIR_CHUNKS, n))
+    sums = np.empty((PAIR_CHUNKS, 13))
+    cs = np.zeros(mem)
+    cy = np.zeros(mem)
+    sy_col = np.zeros(mem)
+    yy_col = np.zeros(mem)
+    zc = np.zeros(mem)
+    vc = np.zeros(mem)
+    uc = np.zeros(mem)
+    if fresh:  # the memory or g changed outside the kernel (a Python iteration): rebuild the Gram data
+        _gram(mem_s, mem_y, g, _chrono(ring[0], ring[1], mem), sy, yy, av, bv)
+    while k < kmax:
+        head = ring[0]
+        cnt_mem = ring[1]
+        slots = _chrono(head, cnt_mem, mem)
+        # ---- direction (compact form), H0 = gamma I
+        if cnt_mem > 0:
+            gamma = _compact_coefficients(sy, yy, av, bv, slots, cs, cy, zc, vc, uc)
+        else:
+            gamma = cap / max(_absmax(g), 1e-300)
+        slope, biggest = _direction(g, gamma, mem_s, mem_y, slots, cs, cy, p)
+        reset = False
+        if not slope < 0:  # not a descent direction: restart the memory with steepest descent
+            reset = True
+            sc = cap / max(_absmax(g), 1e-300)
+            for t in range(nd):
+                p[t] = -g[t] * sc
+            slope = _dot(g, p)
+            biggest = _absmax(p)
+        if biggest > cap:
+            sc = cap / biggest
+            for t in range(nd):
+                p[t] *= sc
+            slope *= sc
+        # ---- backtracking line search
+        step = 1.0
+        u_old = scal[0]
+        v_old = scal[4]
+        noise = noise_rel * (abs(u_old) + p_t * v_old) / e_scale
+        accepted = False
+        for _ls in range(LINE_SEARCH_HALVINGS):
+            # trial point: s + (step p dbar) @ inv_cell, then cell @ (I + sum de_m B_m)^T
+            for a in range(3):
+                for b in range(3):
+                    fmat[a, b] = 1.0 if a == b else 0.0
+            for m in range(ncell):
+                de = (step * p[3 * n + m]) * dbar / L
+                for a in range(3):
+                    for b in range(3):
+                        fmat[a, b] += de * basis[m, a, b]
+            for a in range(3):
+                for b in range(3):
+                    cell_try[a, b] = cell[a, 0] * fmat[b, 0] + cell[a, 1] * fmat[b, 1] + cell[a, 2] * fmat[b, 2]
+            u2 = _trial(s, inv_cell, p, step, dbar, s_try, cell_try, s_ref)
+            # half-skin rule (pack.neighbours.needs_rebuild): the caller rebuilds and runs this iteration
+            strain2 = 0.0
+            for a in range(3):
+                for b in range(3):
+                    e_ab = (inv_cell_ref[a, 0] * cell_try[0, b] + inv_cell_ref[a, 1] * cell_try[1, b]
+                            + inv_cell_ref[a, 2] * cell_try[2, b]) - (1.0 if a == b else 0.0)
+                    strain2 += e_ab * e_ab
+            if 2.0 * np.sqrt(u2) + np.sqrt(strain2) * reach >= skin:
+                _commit(odd, s_out, g_out, f_out, c_out, k_out, s, g, forces, count, ksum)
+                return BLOCK_REBUILD, k
+            vol = _inv3(cell_try, inv_try)
+            energy, fsum, kr2, ncon = _evaluate_chunked(s_try, cell_try, pi, pj, shift, e_star, r_star, radii,
+                                                        f_try, vir_try, cnt_try, k_try, fb, cb, kb, sums)
+            dh = ((energy - u_old) + p_t * (vol - v_old)) / e_scale
+            if np.isfinite(dh) and dh <= ARMIJO_C1 * step * slope:
+                accepted = True
+                _gradient(f_try, vir_try, vol, target, basis, f0, L, g_new)
+                break
+            if np.isfinite(dh) and abs(dh) <= noise:
+                _gradient(f_try, vir_try, vol, target, basis, f0, L, g_new)
+                if _dot(g_new, p) <= (2.0 * WOLFE_DELTA - 1.0) * slope:
+                    accepted = True
+                    break
+            step *= 0.5
+        if not accepted:
+            _commit(odd, s_out, g_out, f_out, c_out, k_out, s, g, forces, count, ksum)
+            return BLOCK_STALLED, k
+        k += 1
+        # ---- memory update (pairs with s.y > 0 only), then the new point becomes current
+        if reset:
+            cnt_mem = 0
+        spy = 0.0
+        ypy = 0.0
+        for t in range(nd):
+            yv = g_new[t] - g[t]
+            spy += (step * p[t]) * yv
+            ypy += yv * yv
+        store = spy > 1e-12 * ypy and spy > 0
+        if store and cnt_mem == mem:  # the oldest pair (slot head) is overwritten
+            keep = _chrono(head, cnt_mem, mem)[1:]
+        else:
+            keep = _chrono(head, cnt_mem, mem)
+        _memory_pass(g, g_new, p, step, mem_s, mem_y, keep, head, store, av, bv, sy_col, yy_col)
+        if store:
+            for ii in range(keep.shape[0]):
+                kk = keep[ii]
+                sy[kk, head] = sy_col[kk]  # s_i . y_new: column of R
+                yy[kk, head] = yy_col[kk]
+                yy[head, kk] = yy_col[kk]
+            sy[head, head] = sy_col[head]
+            yy[head, head] = yy_col[head]
+            mem_rho[head] = 1.0 / spy
+            head = (head + 1) % mem
+            cnt_mem = min(cnt_mem + 1, mem)
+        ring[0] = head
+        ring[1] = cnt_mem
+        g, g_new = g_new, g
+        s, s_try = s_try, s
+        forces, f_try = f_try, forces
+        count, cnt_try = cnt_try, count
+        ksum, k_try = k_try, ksum
+        odd = not odd
+        cell[:] = cell_try
+        inv_cell[:] = inv_try
+        virial[:] = vir_try
+        scal[0] = energy
+        scal[1] = fsum
+        scal[2] = kr2
+        scal[3] = ncon
+        scal[4] = vol
+        quick, pres = _residuals(forces, count, virial, scal, target, p_t, basis, min_contacts)
+        if k % history_every == 0 or quick <= force_tol or (quick <= switch and pres <= 10.0 * switch):
+            _commit(odd, s_out, g_out, f_out, c_out, k_out, s, g, forces, count, ksum)
+            return BLOCK_CHECK, k
+    _commit(odd, s_out, g_out, f_out, c_out, k_out, s, g, forces, count, ksum)
+    return BLOCK_BUDGET, k

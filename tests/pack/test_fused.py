@@ -1,0 +1,145 @@
+"""pack.fused: the compiled L-BFGS block agrees with the Python iteration, and its parts with their definitions."""
+
+import numba
+import numpy as np
+import pytest
+
+import emt
+import pack
+import pack.fused as fused
+import pack.relax as relax
+from pack.forces import PAIR_CHUNKS, _evaluate, _evaluate_chunked
+
+SEED = 5
+N = 64  # CI budget; the benchmark runs 1000-16000
+#: sums of ~200 pair terms in another order: a few ulps of the largest term
+ROUND_OFF = 1e-12
+#: a different (compact vs two-loop) but equivalent arithmetic for a few tens of iterations of a pack
+#: that is far from jamming at the start: the two paths may not drift apart by more than this [-]
+SHORT_RUN_AGREEMENT = 1e-8
+#: the compact form and the two-loop recursion are equal in exact arithmetic (Byrd, Nocedal &
+#: Schnabel 1994); random well-conditioned pairs lose a few digits in the triangular solves
+COMPACT_VS_TWO_LOOP = 1e-10
+
+
+@pytest.fixture(scope="module")
+def system():
+    p = pack.random_pack(n=N, seed=SEED)
+    r = pack.compress(p, grains=emt.GLASS, pressure=1e5, force_tol=1e-1, pressure_tol=1e-2, max_iterations=2000)
+    return relax._System(r.state, (emt.GLASS,), np.eye(3) * 1e5, "full", relax.SKIN_FRACTION * 1e-3)
+
+
+def test_chunked_evaluation_equals_serial(system):
+    nl, n = system.nl, len(system.radii)
+    ref = system.evaluate()
+    f, v, c, k = np.zeros((n, 3)), np.zeros((3, 3)), np.zeros(n, np.int64), np.zeros(n)
+    fb, cb, kb = np.empty((PAIR_CHUNKS, n, 3)), np.empty((PAIR_CHUNKS, n), np.int64), np.empty((PAIR_CHUNKS, n))
+    e, fs, kr2, nc = _evaluate_chunked(system.s, system.cell, nl.i, nl.j, nl.shift, nl.e_star, nl.r_star, system.radii,
+                                       f, v, c, k, fb, cb, kb, np.empty((PAIR_CHUNKS, 13)))
+    assert nc == ref.n_contacts and np.array_equal(c, ref.contacts_per_grain)
+    scale = np.abs(ref.forces).max()
+    np.testing.assert_allclose(f, ref.forces, rtol=0, atol=ROUND_OFF * scale)
+    np.testing.assert_allclose(v, ref.virial, rtol=ROUND_OFF, atol=ROUND_OFF * np.abs(ref.virial).max())
+    assert e == pytest.approx(ref.energy, rel=ROUND_OFF) and fs == pytest.approx(ref.force_sum, rel=ROUND_OFF)
+    assert kr2 == pytest.approx(ref.cell_stiffness, rel=ROUND_OFF)
+    np.testing.assert_allclose(k, ref.stiffness_sum, rtol=ROUND_OFF)
+
+
+def _random_memory(nd, m, rng):
+    """Curvature pairs of a random SPD quadratic (s . y > 0), as L-BFGS would store them."""
+    a = rng.standard_normal((nd, nd))
+    h = a @ a.T / nd + np.eye(nd)
+    s = rng.standard_normal((m, nd))
+    y = s @ h
+    return s, y
+
+
+def test_compact_form_equals_two_loop_recursion():
+    rng = np.random.default_rng(1)
+    nd, m = 40, relax.LBFGS_MEMORY
+    s, y = _random_memory(nd, m, rng)
+    g = rng.standard_normal(nd)
+    head, count = 3, m  # circular memory, full, oldest pair in slot 3
+    mem_s, mem_y = np.roll(s, head, axis=0), np.roll(y, head, axis=0)
+    rho = 1.0 / np.einsum("ij,ij->i", mem_s, mem_y)
+    slots = fused._chrono(head, count, m)
+    sy, yy, av, bv = np.zeros((m, m)), np.zeros((m, m)), np.zeros(m), np.zeros(m)
+    fused._gram(mem_s, mem_y, g, slots, sy, yy, av, bv)
+    cs, cy = np.zeros(m), np.zeros(m)
+    gamma = fused._compact_coefficients(sy, yy, av, bv, slots, cs, cy, np.zeros(m), np.zeros(m), np.zeros(m))
+    p = np.empty(nd)
+    slope, biggest = fused._direction(g, gamma, mem_s, mem_y, slots, cs, cy, p)
+    hg = relax._two_loop(g, mem_s, mem_y, rho, count, head, gamma)
+    np.testing.assert_allclose(-p, hg, rtol=0, atol=COMPACT_VS_TWO_LOOP * np.abs(hg).max())
+    assert slope == pytest.approx(float(g @ p)) and biggest == pytest.approx(np.abs(p).max())
+
+
+def test_gram_data_updated_in_the_block_equals_a_fresh_build():
+    """The block updates s_i . y_j and y_i . y_j by differences of inner products with g; after many
+    iterations they must still equal the inner products of the stored pairs."""
+    p = pack.random_pack(n=N, seed=SEED)
+    sysm = relax._System(p, (emt.GLASS,), np.eye(3) * 1e7, "full", relax.SKIN_FRACTION * 1e-3)
+    n, ncell = len(sysm.radii), sysm.basis.shape[0]
+    dbar = float(2.0 * np.mean(sysm.radii))
+    L = 0.5 * np.sqrt(n) * dbar
+    st = relax._LbfgsState(sysm.evaluate(), n, ncell, L, sysm.p_t * dbar * dbar, sysm)
+    cap = relax.LBFGS_MAX_STEP * float(np.min(sysm.radii)) / dbar
+    k = 0
+    while k < 120:
+        code, k = st.run_block(sysm, k, 120, cap, dbar, 0.0, 0.0)
+        if code == fused.BLOCK_REBUILD:
+            assert relax._lbfgs_python_step(sysm, st, cap, dbar, 0.0)
+            k += 1
+        assert code != fused.BLOCK_STALLED
+    m = relax.LBFGS_MEMORY
+    assert st.ring[1] == m  # the memory has wrapped around
+    sy, yy, av, bv = (np.zeros((m, m)), np.zeros((m, m)), np.zeros(m), np.zeros(m))
+    fused._gram(st.mem_s, st.mem_y, st.g, fused._chrono(st.ring[0], st.ring[1], m), sy, yy, av, bv)
+    ref_sy, ref_yy, ref_a, ref_b = st.gram
+    upper = np.triu(np.ones((m, m), bool))
+    chrono = fused._chrono(st.ring[0], st.ring[1], m)
+    r_fresh = sy[np.ix_(chrono, chrono)][upper]  # the block keeps R (s_i . y_j, i not newer than j) and Y^T Y
+    r_kept = ref_sy[np.ix_(chrono, chrono)][upper]
+    np.testing.assert_allclose(r_kept, r_fresh, rtol=0, atol=1e-9 * np.abs(r_fresh).max())
+    np.testing.assert_allclose(ref_yy, yy, rtol=0, atol=1e-9 * np.abs(yy).max())
+    np.testing.assert_allclose(ref_a, av, rtol=0, atol=1e-9 * np.abs(av).max())
+    np.testing.assert_allclose(ref_b, bv, rtol=0, atol=1e-9 * np.abs(bv).max())
+
+
+@pytest.mark.parametrize("fused_on", [True, False])
+def test_both_iterations_converge(fused_on, monkeypatch):
+    monkeypatch.setattr(relax, "FUSED_LBFGS", fused_on)
+    r = pack.compress(pack.random_pack(n=N, seed=SEED), grains=emt.GLASS, pressure=1e5, method="lbfgs")
+    assert r.converged and r.residual <= 1e-8, r.message
+    assert r.rebuilds > 0  # the rebuild path (one Python iteration inside the fused run) was taken
+
+
+def test_fused_and_python_iterations_agree_over_a_short_run(monkeypatch):
+    start = pack.random_pack(n=N, seed=SEED)
+    out = {}
+    for on in (True, False):
+        monkeypatch.setattr(relax, "FUSED_LBFGS", on)
+        r = pack.compress(start, grains=emt.GLASS, pressure=1e5, method="lbfgs", schedule="direct",
+                          max_iterations=30)
+        out[on] = r.state
+    box = np.abs(out[False].cell).max()
+    d = out[True].positions - out[False].positions
+    d -= np.round(d / box) * box  # both are wrapped into the box
+    assert np.abs(d).max() <= SHORT_RUN_AGREEMENT * box
+    np.testing.assert_allclose(out[True].cell, out[False].cell, rtol=SHORT_RUN_AGREEMENT)
+
+
+def test_result_does_not_depend_on_the_thread_count():
+    """Fixed pair and vector chunks: the same numbers with 1 thread as with all of them (reproducible
+    on machines with other core counts)."""
+    start = pack.random_pack(n=200, seed=SEED)
+    threads = numba.get_num_threads()
+    out = []
+    try:
+        for nt in (1, threads):
+            numba.set_num_threads(nt)
+            out.append(pack.compress(start, grains=emt.GLASS, pressure=1e5, method="lbfgs", max_iterations=3000))
+    finally:
+        numba.set_num_threads(threads)
+    assert out[0].iterations == out[1].iterations
+    assert np.array_equal(out[0].state.positions, out[1].state.positions)

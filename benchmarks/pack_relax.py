@@ -92,7 +92,7 @@ def main() -> None:
     }
     if not args.no_compare:
         out["method_comparison"] = [run(args.compare_n, m, args.max_iterations, args.compare_time_limit)
-                                    for m in ("lbfgs+newton", "lbfgs+hessian", "fire+newton", "fire")]
+                                    for m in ("lbfgs+newton", "lbfgs", "lbfgs+hessian", "fire+newton", "fire")]
         out["schedule_comparison"] = [run(args.compare_n, "auto", args.max_iterations, args.compare_time_limit, s)
                                       for s in ("overshoot", "direct")]
     out["total_wall_time_s"] = round(time.perf_counter() - t0, 1)

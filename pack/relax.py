@@ -59,7 +59,9 @@ depends on the compression history (Chaudhuri, Berthier & Sastry 2010, Phys. Rev
 Measured (glass, 0.9–1.1 mm, seed 1, 100 kPa, force_tol 1e-8): N = 1000 direct phi 0.6366, Z 6.162,
 51 964 iterations, 18.3 s; overshoot 1e7 -> 1e6 -> 1e5 Pa phi 0.6361, Z 6.175, 8 487 iterations, 6.8 s.
 N = 4000 direct phi 0.6394, Z 6.174, 198 510 iterations, 389 s; overshoot (method lbfgs) phi 0.6396,
-Z 6.175, 31 551 iterations, 43.8 s; N = 16 000 overshoot 49 949 iterations, 341 s (shared machine). Iteration counts of the final stage scatter by ~3x between
+Z 6.175, 31 551 iterations, 43.8 s; N = 16 000 overshoot 49 949 iterations, 341 s (shared machine; Python
+loop). With the compiled iteration (:mod:`pack.fused`), medians over seeds 1-3: N = 1000 17 778 iterations,
+6.3 s; 4000 30 312, 26.4 s; 16 000 117 618, 369 s — the iteration count grows about linearly with N. Iteration counts of the final stage scatter by ~3x between
 seeds and with any change of rounding (the order of rearrangements is chaotic); Z is stable to 0.01. ``auto`` overshoots only from an
 unbalanced start, so relaxed starts (load–unload steps, re-relaxation after a strain) keep their history.
 
@@ -90,7 +92,7 @@ from pack.neighbours import build_neighbours, material_tables, needs_rebuild
 from pack.network import RATTLER_MIN_CONTACTS, rattlers
 from pack.state import PackState
 
-__all__ = ["FireSpec", "CompressResult", "CompressHistory", "CompressProgress", "compress"]
+__all__ = ["FireSpec", "CompressResult", "CompressHistory", "CompressProgress", "compress", "default_max_iterations"]
 
 
 @dataclass(frozen=True)
@@ -429,6 +431,24 @@ class _System:
                          material=template.material.copy(), grains=self.grains, rotations=template.rotations)
 
 
+#: smallest default iteration budget of :func:`compress`
+MAX_ITERATIONS_MIN = 200_000
+#: default budget per grain: the iteration count of a random start to force_tol 1e-8 grows about
+#: linearly with N (benchmarks/pack_relax.py, glass at 100 kPa, largest of seeds 1-3: 20 203 at
+#: N = 1000, 54 292 at 4000, 122 022 at 16 000, i.e. 20.2 N, 13.6 N, 7.6 N); 20 N keeps a 2.6x margin at
+#: 16 000 grains, and MAX_ITERATIONS_MIN covers the small packs
+MAX_ITERATIONS_PER_GRAIN = 20
+
+
+def default_max_iterations(n: int) -> int:
+    """The default iteration budget of :func:`compress` for ``n`` grains (steps [-]).
+
+    >>> default_max_iterations(1000), default_max_iterations(20_000)
+    (200000, 400000)
+    """
+    return max(MAX_ITERATIONS_MIN, MAX_ITERATIONS_PER_GRAIN * int(n))
+
+
 def _check_inputs(p: PackState, grains, pressure, target_stress, friction, force_tol, pressure_tol, max_iterations):
     if not isinstance(p, PackState):
         raise ValueError(f"state = {type(p).__name__} must be a pack.PackState")
@@ -461,7 +481,7 @@ def _check_inputs(p: PackState, grains, pressure, target_stress, friction, force
         raise ValueError(f"force_tol = {force_tol!r} is outside the allowed range (0, inf)")
     if not (np.isfinite(pressure_tol) and pressure_tol > 0):
         raise ValueError(f"pressure_tol = {pressure_tol!r} is outside the allowed range (0, inf)")
-    if int(max_iterations) < 1:
+    if max_iterations is None or int(max_iterations) < 1:
         raise ValueError(f"max_iterations = {max_iterations!r} is outside the allowed range [1, inf)")
     return mats, st
 
@@ -474,7 +494,7 @@ def compress(
     friction: float = 0.3,
     force_tol: float = 1e-8,
     pressure_tol: float = 1e-6,
-    max_iterations: int = 200_000,
+    max_iterations: int | None = None,
     tangential: bool = False,
     method: str = "auto",
     progress: Callable[[CompressProgress], None] | None = None,
@@ -503,8 +523,10 @@ def compress(
         Tolerance on max net force on a non-rattler / mean contact force [-].
     pressure_tol : float
         Relative tolerance on the stress [-].
-    max_iterations : int
-        Largest number of FIRE + Newton steps.
+    max_iterations : int or None
+        Largest number of first-order + Newton steps, >= 1. None = ``default_max_iterations(N)``,
+        max(``MAX_ITERATIONS_MIN``, ``MAX_ITERATIONS_PER_GRAIN`` N): the steps a random start needs
+        grow about linearly with N.
     tangential : bool
         Mindlin tangential springs (frictional protocol only; the frictionless energy has none).
     method : {"auto", "lbfgs", "lbfgs+newton", "lbfgs+hessian", "fire+newton", "fire"}
@@ -534,6 +556,8 @@ def compress(
     -------
     CompressResult
     """
+    if max_iterations is None and isinstance(p, PackState):
+        max_iterations = default_max_iterations(p.n)
     mats, st = _check_inputs(p, grains, pressure, target_stress, friction, force_tol, pressure_tol, max_iterations)
     if protocol == "frictional":
         try:

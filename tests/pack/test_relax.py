@@ -258,3 +258,14 @@ def test_spatial_order_is_a_permutation():
     s = np.random.default_rng(0).random((500, 3)) * 3 - 1  # unwrapped fractional coordinates
     order = _spatial_order(s)
     assert sorted(order.tolist()) == list(range(500))
+
+
+def test_default_iteration_budget_grows_with_the_pack():
+    """The default budget is max(MAX_ITERATIONS_MIN, MAX_ITERATIONS_PER_GRAIN N): the steps a random start
+    needs grow about linearly with N (pack.relax, MAX_ITERATIONS_PER_GRAIN)."""
+    from pack.relax import MAX_ITERATIONS_MIN, MAX_ITERATIONS_PER_GRAIN, default_max_iterations
+
+    assert default_max_iterations(2) == MAX_ITERATIONS_MIN
+    assert default_max_iterations(100_000) == MAX_ITERATIONS_PER_GRAIN * 100_000
+    r = pack.compress(pack.random_pack(n=32, seed=SEED), grains=emt.GLASS, pressure=PRESSURE)  # default: None
+    assert r.converged and r.iterations < default_max_iterations(32)

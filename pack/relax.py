@@ -84,7 +84,7 @@ import scipy.sparse.linalg as spla
 
 from emt import Grain
 from pack.fused import (ARMIJO_C1, BLOCK_BUDGET, BLOCK_REBUILD, BLOCK_STALLED, LINE_SEARCH_HALVINGS,
-                        WOLFE_DELTA, _dot, _max_force, lbfgs_block)
+                        WOLFE_DELTA, _dot, _max_force, _residuals, lbfgs_block)
 from pack.forces import ForceEval, cell_basis, cell_gradient, contact_arrays, enthalpy_hessian, evaluate
 from pack.generate import as_grains
 from pack.linalg import SymmetricLU
@@ -878,7 +878,7 @@ def _lbfgs(sysm: _System, force_tol, pressure_tol, budget, L, record, it0, switc
     while k < budget:
         if deadline is not None and time.perf_counter() > deadline:
             break
-        check = True
+        python_step = not fused
         if fused:
             code, k = st.run_block(sysm, k, budget, cap, dbar, force_tol, switch)
             if code == BLOCK_BUDGET:
@@ -887,33 +887,26 @@ def _lbfgs(sysm: _System, force_tol, pressure_tol, budget, L, record, it0, switc
                 k += 1
                 status = "stalled"
                 break
-            if code == BLOCK_REBUILD:  # this one iteration in Python, which rebuilds the list at the trial point
-                ok = _lbfgs_python_step(sysm, st, cap, dbar, precond)
-                k += 1
-                if not ok:
-                    status = "stalled"
-                    break
-                st.sync_to_kernel()
-                check = k % HISTORY_EVERY == 0 or st.quick <= force_tol or (
-                    st.quick <= switch and st.pres <= 10 * switch)
-        else:
+            python_step = code == BLOCK_REBUILD  # this iteration in Python, which rebuilds at the trial point
+        near = st.quick <= switch and st.pres <= 10 * switch
+        if python_step:
             ok = _lbfgs_python_step(sysm, st, cap, dbar, precond)
             k += 1
             if not ok:
                 status = "stalled"
                 break
-            check = k % HISTORY_EVERY == 0 or st.quick <= force_tol or (st.quick <= switch and st.pres <= 10 * switch)
-        if check:
-            ev = st.ev
             near = st.quick <= switch and st.pres <= 10 * switch
-            res, _ = sysm.residual(ev)
-            record(it0 + k, "lbfgs", res, ev)
-            if res <= force_tol and st.pres <= pressure_tol:
-                status = "converged"
-                break
-            if near:
-                status = "handover"
-                break
+            if not (k % HISTORY_EVERY == 0 or st.quick <= force_tol or near):
+                continue
+        ev = st.ev
+        res, _ = sysm.residual(ev)
+        record(it0 + k, "lbfgs", res, ev)
+        if res <= force_tol and st.pres <= pressure_tol:
+            status = "converged"
+            break
+        if near:
+            status = "handover"
+            break
     return k, st.ev, status
 
 
@@ -959,10 +952,6 @@ class _LbfgsState:
                                  b["ksum"].copy(), int(b["scal"][3]), float(b["scal"][1]), float(b["scal"][2]))
         return self._ev
 
-    def sync_to_kernel(self):
-        """After a Python iteration: the kernel buffers are stale (rebuilt on the next block)."""
-        self.buffers = None
-
     def run_block(self, sysm: _System, k: int, kmax: int, cap: float, dbar: float, force_tol: float, switch: float):
         if self.buffers is None:
             ev = self._ev
@@ -985,15 +974,9 @@ class _LbfgsState:
         sysm.s = s
         sysm.cell = cell
         self._ev = None
-        self.quick, self.pres = _block_residuals(b, sysm)
+        self.quick, self.pres = _residuals(b["forces"], b["count"], b["virial"], b["scal"], sysm.target, sysm.p_t,
+                                           sysm.basis, RATTLER_MIN_CONTACTS)
         return code, k
-
-
-def _block_residuals(b, sysm: _System):
-    from pack.fused import _residuals
-
-    return _residuals(b["forces"], b["count"], b["virial"], b["scal"], sysm.target, sysm.p_t, sysm.basis,
-                      RATTLER_MIN_CONTACTS)
 
 
 def _lbfgs_python_step(sysm: _System, st: _LbfgsState, cap: float, dbar: float, precond: float) -> bool:

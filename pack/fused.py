@@ -49,6 +49,7 @@ import numba
 import numpy as np
 
 from pack.forces import PAIR_CHUNKS, _evaluate_chunked
+from pack.neighbours import _max_disp2
 
 __all__ = ["lbfgs_block", "BLOCK_BUDGET", "BLOCK_CHECK", "BLOCK_REBUILD", "BLOCK_STALLED"]
 
@@ -160,42 +161,17 @@ def _absmax(a):
     return best
 
 
-#: fixed chunks of the vector passes over the unknowns (parallel; the chunk count, not the thread count,
-#: fixes the summation order, so results do not depend on the number of threads)
-VECTOR_CHUNKS = 4
-
-
 @numba.njit(cache=True)
 def _gram(mem_s, mem_y, g, slots, sy, yy, a, b):
     """From scratch over the stored slots: sy[i, j] = s_i . y_j, yy[i, j] = y_i . y_j, a = S^T g, b = Y^T g."""
-    nd = g.shape[0]
-    m = slots.shape[0]
-    nch = VECTOR_CHUNKS
-    part = np.zeros((nch, 2 * m * m + 2 * m))
-    for ch in range(nch):
-        lo = nd * ch // nch
-        hi = nd * (ch + 1) // nch
-        pc = part[ch]
-        for t in range(lo, hi):
-            gt = g[t]
-            for ii in range(m):
-                si = mem_s[slots[ii], t]
-                yi = mem_y[slots[ii], t]
-                pc[2 * m * m + ii] += si * gt
-                pc[2 * m * m + m + ii] += yi * gt
-                for jj in range(m):
-                    yj = mem_y[slots[jj], t]
-                    pc[ii * m + jj] += si * yj
-                    pc[m * m + ii * m + jj] += yi * yj
-    tot = part[0].copy()
-    for ch in range(1, nch):
-        tot += part[ch]
-    for ii in range(m):
-        a[slots[ii]] = tot[2 * m * m + ii]
-        b[slots[ii]] = tot[2 * m * m + m + ii]
-        for jj in range(m):
-            sy[slots[ii], slots[jj]] = tot[ii * m + jj]
-            yy[slots[ii], slots[jj]] = tot[m * m + ii * m + jj]
+    for ii in range(slots.shape[0]):
+        ki = slots[ii]
+        a[ki] = _dot(mem_s[ki], g)
+        b[ki] = _dot(mem_y[ki], g)
+        for jj in range(slots.shape[0]):
+            kj = slots[jj]
+            sy[ki, kj] = _dot(mem_s[ki], mem_y[kj])
+            yy[ki, kj] = _dot(mem_y[ki], mem_y[kj])
 
 
 @numba.njit(cache=True)
@@ -221,32 +197,14 @@ def _direction(g, gamma, mem_s, mem_y, slots, cs, cy, p):
 
 
 @numba.njit(cache=True, parallel=True)
-def _trial(s, inv_cell, p, step, dbar, s_try, cell_try, s_ref):
-    """s_try = s + (step p dbar) @ inv_cell; returns max |s_try - s_ref|^2 in cell_try's metric [m^2]."""
-    n = s.shape[0]
-    nch = VECTOR_CHUNKS
-    part = np.zeros(nch)
-    for ch in numba.prange(nch):
-        lo = n * ch // nch
-        hi = n * (ch + 1) // nch
-        best = 0.0
-        for a in range(lo, hi):
-            d0 = (step * p[3 * a]) * dbar
-            d1 = (step * p[3 * a + 1]) * dbar
-            d2 = (step * p[3 * a + 2]) * dbar
-            for c in range(3):
-                s_try[a, c] = s[a, c] + (d0 * inv_cell[0, c] + d1 * inv_cell[1, c] + d2 * inv_cell[2, c])
-            e0 = s_try[a, 0] - s_ref[a, 0]
-            e1 = s_try[a, 1] - s_ref[a, 1]
-            e2 = s_try[a, 2] - s_ref[a, 2]
-            x = e0 * cell_try[0, 0] + e1 * cell_try[1, 0] + e2 * cell_try[2, 0]
-            y = e0 * cell_try[0, 1] + e1 * cell_try[1, 1] + e2 * cell_try[2, 1]
-            z = e0 * cell_try[0, 2] + e1 * cell_try[1, 2] + e2 * cell_try[2, 2]
-            v = x * x + y * y + z * z
-            if v > best:
-                best = v
-        part[ch] = best
-    return part.max()
+def _trial(s, inv_cell, p, step, dbar, s_try):
+    """s_try = s + (step p dbar) @ inv_cell (the position part of ``pack.relax._apply``), per grain in parallel."""
+    for a in numba.prange(s.shape[0]):
+        d0 = (step * p[3 * a]) * dbar
+        d1 = (step * p[3 * a + 1]) * dbar
+        d2 = (step * p[3 * a + 2]) * dbar
+        for c in range(3):
+            s_try[a, c] = s[a, c] + (d0 * inv_cell[0, c] + d1 * inv_cell[1, c] + d2 * inv_cell[2, c])
 
 
 @numba.njit(cache=True)
@@ -432,7 +390,8 @@ def lbfgs_block(s, cell, inv_cell, pi, pj, shift, e_star, r_star, radii, s_ref, 
             for a in range(3):
                 for b in range(3):
                     cell_try[a, b] = cell[a, 0] * fmat[b, 0] + cell[a, 1] * fmat[b, 1] + cell[a, 2] * fmat[b, 2]
-            u2 = _trial(s, inv_cell, p, step, dbar, s_try, cell_try, s_ref)
+            _trial(s, inv_cell, p, step, dbar, s_try)
+            u2 = _max_disp2(s_try, s_ref, cell_try)
             # half-skin rule (pack.neighbours.needs_rebuild): the caller rebuilds and runs this iteration
             strain2 = 0.0
             for a in range(3):

@@ -14,9 +14,9 @@ on the sparse enthalpy Hessian. ``method``:
 - ``"lbfgs"`` (``"auto"`` for larger isotropic problems): L-BFGS to the tolerance (FIRE if its line
   search stalls), no second-order stage. The iterations run in compiled blocks (:mod:`pack.fused`,
   ``FUSED_LBFGS``; 0.69 ms per iteration at N = 4000 against 1.26 ms in the Python loop). Measured
-  with the Python loop, N = 4000 glass at 100 kPa (shared machine, CPU time): lbfgs 31 551 iterations / 45.6 s, lbfgs+newton 29 021 / 57.1 s (6 Newton steps); at 10 MPa
-  lbfgs+newton spent 58.2 s CPU on 11 232 iterations with 10 Newton steps, lbfgs 12 160 / ~21 s —
-  each Newton step factorises ~12 000 unknowns (1.3 s and more with damping retries) while the
+  with the Python loop, N = 4000 glass at 100 kPa (shared machine, CPU time): lbfgs 31 551 iterations
+  / 45.6 s, lbfgs+newton 29 021 / 57.1 s (6 Newton steps); at 10 MPa lbfgs+newton spent 58.2 s CPU
+  on 11 232 iterations with 10 Newton steps, lbfgs 12 160 / ~21 s — each Newton step factorises ~12 000 unknowns (1.3 s and more with damping retries) while the
   L-BFGS tail from residual 1e-3 to 1e-8 takes ~1 000 steps of ~1.3 ms.
 - ``"fire"``: FIRE only.
 
@@ -61,9 +61,10 @@ Measured (glass, 0.9–1.1 mm, seed 1, 100 kPa, force_tol 1e-8): N = 1000 direct
 N = 4000 direct phi 0.6394, Z 6.174, 198 510 iterations, 389 s; overshoot (method lbfgs) phi 0.6396,
 Z 6.175, 31 551 iterations, 43.8 s; N = 16 000 overshoot 49 949 iterations, 341 s (shared machine; Python
 loop). With the compiled iteration (:mod:`pack.fused`), medians over seeds 1-3: N = 1000 17 778 iterations,
-6.3 s; 4000 30 312, 26.4 s; 16 000 117 618, 369 s — the iteration count grows about linearly with N. Iteration counts of the final stage scatter by ~3x between
-seeds and with any change of rounding (the order of rearrangements is chaotic); Z is stable to 0.01. ``auto`` overshoots only from an
-unbalanced start, so relaxed starts (load–unload steps, re-relaxation after a strain) keep their history.
+6.3 s; 4000 30 312, 26.4 s; 16 000 117 618, 369 s — the iteration count grows about linearly with N.
+Iteration counts of the final stage scatter by ~3x between seeds and with any change of rounding (the
+order of rearrangements is chaotic); Z is stable to 0.01. ``auto`` overshoots only from an unbalanced
+start, so relaxed starts (load–unload steps, re-relaxation after a strain) keep their history.
 
 Convergence (both required): residual = max |net force| over non-rattler grains / mean contact force
 <= force_tol, and pressure_residual = max(|p - p_t|, max_m |(sigma - sigma_t):B_m|) / p_t <=

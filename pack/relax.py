@@ -256,8 +256,15 @@ STAGE_PRESSURE_TOL = 1e-2
 #: smaller ones fit in cache and keep their order (and exactly their arithmetic). Measured at N = 4000
 #: (serial force loop): 0.52 ms per evaluation in random order, 0.41 ms in bin order.
 SPATIAL_SORT_MIN_GRAINS = 1000
-#: Verlet skin as a fraction of the mean diameter.
+#: Verlet skin as a fraction of the mean diameter, for a loose or unbalanced start (large moves).
 SKIN_FRACTION = 0.2
+#: Verlet skin once the pack is settled: the stages after the first of a schedule, and a start whose
+#: quick residual is at most ``OVERSHOOT_START_RESIDUAL``. Grains then move little, so a thinner skin
+#: keeps fewer non-contact pairs in the force loop and is rarely outgrown. Measured on the 100 kPa stage
+#: of a 4000-grain glass pack (seed 3): skin 0.2 d 20 991 pairs, 0.18 list builds per 1000 iterations,
+#: 0.61-0.69 ms per iteration; 0.1 d 18 062 pairs, 0.72 builds per 1000, 0.57 ms; 0.05 d 16 022 pairs,
+#: 2.86 builds per 1000, 0.57 ms (the rebuilds eat the gain).
+SKIN_FRACTION_SETTLED = 0.1
 
 
 @numba.njit(cache=True)
@@ -594,6 +601,8 @@ def compress(
     t0 = time.perf_counter()
     dbar = float(2.0 * np.mean(p.radii))
     sysm = _System(p, mats, st, cell_dof, SKIN_FRACTION * dbar)
+    if sysm.quick_residual(sysm.evaluate()) <= OVERSHOOT_START_RESIDUAL:
+        _settle_skin(sysm, dbar)
     pressures = _schedule_pressures(sysm, mats, schedule, isotropic, cell_dof)
     if len(pressures) == 1:
         return _run(p, sysm, fire, force_tol, pressure_tol, int(max_iterations), method, progress, t0, time_limit)
@@ -619,6 +628,14 @@ def _schedule_pressures(sysm: "_System", mats, schedule: str, isotropic: bool, c
     while stages[-1] / OVERSHOOT_STEP > p_t * OVERSHOOT_STEP ** 0.5:  # the last step at most sqrt(STEP) x
         stages.append(stages[-1] / OVERSHOOT_STEP)
     return stages + [p_t]
+
+
+def _settle_skin(sysm: "_System", dbar: float):
+    """Switch to the thinner Verlet skin ``SKIN_FRACTION_SETTLED`` of a settled pack (rebuilds the list)."""
+    skin = SKIN_FRACTION_SETTLED * dbar
+    if sysm.skin != skin:
+        sysm.skin = skin
+        sysm.rebuild()
 
 
 def _affine_prestep(sysm: "_System", p_now: float, p_next: float) -> float:
@@ -664,6 +681,7 @@ def _run_schedule(p, sysm, pressures, st, fire, force_tol, pressure_tol, max_ite
         h_res.append(h.residual); h_pres.append(h.pressure_residual); h_t.append(h.wall_time)
         if last or not res.converged:
             break
+        _settle_skin(sysm, float(2.0 * np.mean(sysm.radii)))
         _affine_prestep(sysm, pk, pressures[k + 1])
     path = " -> ".join(f"{x:.3g}" for x in pressures)
     history = CompressHistory(np.concatenate(h_it), tuple(h_stage), np.concatenate(h_res), np.concatenate(h_pres),
@@ -711,6 +729,7 @@ def _run(p, sysm: _System, fire: FireSpec, force_tol, pressure_tol, max_iteratio
     switch = NEWTON_SWITCH
     message = ""
     converged = False
+    sysm.maybe_rebuild()  # the caller may have strained the cell (an affine pre-step) since the last check
     ev = sysm.evaluate()
     res = float("inf")
     run_lbfgs = use_lbfgs

@@ -22,9 +22,11 @@ ROUND_OFF = 1e-11
 PROBE_AGREEMENT = 1e-4
 #: Fixed-network exponent within 0.01 of 1/3 (brief).
 EXPONENT_TOLERANCE = 0.01
-#: Probe amplitude at which the CI pack's free-network probes make contacts (measured on the 500-grain
-#: pack: 1 contact made in 2 of the 12 probes at 1e-5, none at 1e-6 and below).
-CONTACT_MAKING_STRAIN = 1e-5
+#: Probe amplitude at which the CI pack's free-network probes make contacts. Near 1e-5 the count hangs on
+#: the last digits of the prepared pack (the jammed state it reaches changes with any round-off): summed
+#: over the 12 probes of the 500-grain pack, 5 contacts made at 1e-5 with the arithmetic of c0115c2, 0 with
+#: the chunked L-BFGS memory pass; at 1e-4, 23 and 24.
+CONTACT_MAKING_STRAIN = 1e-4
 #: Newton cap for the contact-changing probes (CI time; convergence there is not what is checked).
 CONTACT_MAKING_MAX_ITERATIONS = 30
 

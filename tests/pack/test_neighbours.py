@@ -70,3 +70,24 @@ def test_rebuild_rule_fires_on_large_move():
     s2 = s.copy()
     s2[0] += (0.6 * skin) * np.array([1.0, 0, 0]) @ np.linalg.inv(st.cell)
     assert needs_rebuild(nl, s2, st.cell)
+
+
+def test_binned_list_is_ordered_and_independent_of_the_thread_count():
+    # the pairs are counted and written per grain on numba threads: the list must come out the same
+    import numba
+
+    st = _pack(n=600)
+    threads = numba.get_num_threads()
+    lists = []
+    try:
+        for nt in (1, threads):
+            numba.set_num_threads(nt)
+            nl, _, _ = _pairs(st, skin=0.1e-3)
+            lists.append(nl)
+    finally:
+        numba.set_num_threads(threads)
+    a, b = lists
+    assert a.binned
+    assert np.array_equal(a.i, b.i) and np.array_equal(a.j, b.j) and np.array_equal(a.shift, b.shift)
+    assert np.all(np.diff(a.i) >= 0)  # grouped by the first grain, in grain order
+    assert np.all(a.j > a.i)

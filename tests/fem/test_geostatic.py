@@ -134,3 +134,25 @@ def test_calibrated_emt_law_plugs_in():
     law = emt.ElasticLaw.hertz_mindlin(emt.GLASS)
     s = fem.geostatic(fem.Column(height=20.0, law=law, density=1600.0, elements=20, surcharge=1e4))
     assert s.converged and np.allclose(s.shear, law(s.mean_stress).shear, rtol=1e-14)
+
+
+#: A round-off floor is a few 1e-16 relative perturbations of u times the stiffness; anything near
+#: 1e-8 would be a stalled solve mislabelled as round-off.
+FLOOR_SANITY = 1e-8
+
+
+def test_residual_stalled_at_its_round_off_floor_counts_as_converged():
+    # the finest column of fem.accuracy_study: the residual stalls just above the 1e-10 tolerance
+    from fem.study import hertzian_column
+
+    s = fem.geostatic(hertzian_column(800, 2))
+    assert s.converged
+    assert s.residual > 1e-10                       # the tolerance itself was not reachable ...
+    assert 0 < s.round_off_floor < FLOOR_SANITY     # ... the measured floor was
+    assert s.residual <= s.round_off_floor
+    assert max(len(h) for h in s.newton_residuals) < 30   # stopped at the stall, not at max_iterations
+
+
+def test_no_floor_is_reported_when_the_tolerance_is_met():
+    s = fem.geostatic(fem.Column(height=20.0, law=POWER, density=2000.0, elements=50))
+    assert s.converged and s.residual <= 1e-10 and s.round_off_floor == 0.0

@@ -20,11 +20,14 @@ Three things make the compiled iteration cheaper than a transcription of the Pyt
 - the direction uses the compact form of the L-BFGS matrix (Byrd, Nocedal & Schnabel 1994), which
   reads the memory twice per iteration instead of 4m times (:func:`lbfgs_block`);
 - the force loop runs over ``PAIR_CHUNKS`` fixed chunks of the pair list in parallel numba threads
-  (:func:`pack.forces._evaluate_chunked`);
+  (:func:`pack.forces._evaluate_chunked`), and so do the inner products of the memory pass, over fixed
+  chunks of the coordinates (:func:`_memory_pass`);
 - an accepted step swaps the current and trial buffers instead of copying them.
 
 Measured on the 2-core machine, N = 4000 glass at 100 kPa, final stage: 0.69 ms per iteration
-(1.26 ms in the Python loop).
+(1.26 ms in the Python loop) with a serial memory pass; with the chunked pass, in alternating runs of
+3000 iterations from the same state, 0.61-0.67 ms against 0.65-0.82 ms at N = 4000 and 2.48-2.61 ms
+against 3.38-3.65 ms at N = 16 000 (there half of the memory fits each core's 4 MB L2 cache).
 
 Arithmetic: sequential IEEE order everywhere (no fastmath), and the chunks are fixed, not per thread:
 the numbers do not depend on the thread count or the CPU's vector width. They differ from the Python

@@ -60,10 +60,23 @@ Measured (glass, 0.9–1.1 mm, seed 1, 100 kPa, force_tol 1e-8): N = 1000 direct
 51 964 iterations, 18.3 s; overshoot 1e7 -> 1e6 -> 1e5 Pa phi 0.6361, Z 6.175, 8 487 iterations, 6.8 s.
 N = 4000 direct phi 0.6394, Z 6.174, 198 510 iterations, 389 s; overshoot (method lbfgs) phi 0.6396,
 Z 6.175, 31 551 iterations, 43.8 s; N = 16 000 overshoot 49 949 iterations, 341 s (shared machine; Python
-loop). With the compiled iteration (:mod:`pack.fused`), medians over seeds 1-3: N = 1000 17 778 iterations,
-6.3 s; 4000 30 312, 26.4 s; 16 000 117 618, 369 s — the iteration count grows about linearly with N.
-Iteration counts of the final stage scatter by ~3x between seeds and with any change of rounding (the
-order of rearrangements is chaotic); Z is stable to 0.01. ``auto`` overshoots only from an unbalanced
+loop). With the compiled iteration (:mod:`pack.fused`), medians over seeds 1-3: N = 1000 17 950 iterations,
+5.2 s; 4000 37 052, 23.9 s; 16 000 68 816, 222 s (``benchmarks/pack_relax.py``, time ~ N^1.35); over
+seeds 1-12 at N = 4000 the median is 29 968 iterations, 21.0 s. Iteration counts of the final stage
+scatter by ~3x between seeds and with any change of rounding (the order of rearrangements is chaotic);
+Z is stable to 0.01. The count grows about linearly with N, and what sets it is the dynamics, not the
+conditioning (all measured): during the final-stage creep > 99 % of the non-rattler grains carry a net
+force above 1e-3 of the mean contact force until the last ~10 % of the iterations (N = 4000), so no
+region finishes early; four independent 1000-grain packs relaxed by one L-BFGS take about as many
+iterations as the slowest of them alone (17 875 against 7 526 / 5 639 / 16 527 / 10 388), so L-BFGS
+does not serialise independent relaxations; a contact-graph Laplacian preconditioner, a per-grain
+diagonal one, the factorised Hessian (``lbfgs+hessian``), memory 3-20, finer or coarser stage steps,
+relaxing the decompression at fixed volume and a quasi-static decompression all leave the count within
+the scatter or raise it. This is consistent with the slow coarsening reported for athermal jammed soft
+spheres relaxing from a quench (Chacko, Sollich & Fielding 2019, Phys. Rev. Lett. 123, 108001;
+arXiv:1903.00991): intermittent hot spots of non-affine motion, joined by long-ranged elastic swirls,
+whose correlation length grows slowly — the relaxation ends when it spans the box, so larger boxes take
+more steps. ``auto`` overshoots only from an unbalanced
 start, so relaxed starts (load–unload steps, re-relaxation after a strain) keep their history.
 
 Convergence (both required): residual = max |net force| over non-rattler grains / mean contact force
@@ -263,7 +276,9 @@ SKIN_FRACTION = 0.2
 #: keeps fewer non-contact pairs in the force loop and is rarely outgrown. Measured on the 100 kPa stage
 #: of a 4000-grain glass pack (seed 3): skin 0.2 d 20 991 pairs, 0.18 list builds per 1000 iterations,
 #: 0.61-0.69 ms per iteration; 0.1 d 18 062 pairs, 0.72 builds per 1000, 0.57 ms; 0.05 d 16 022 pairs,
-#: 2.86 builds per 1000, 0.57 ms (the rebuilds eat the gain).
+#: 2.86 builds per 1000, 0.57 ms (the rebuilds eat the gain). Not for ``lbfgs+hessian``, whose
+#: preconditioned steps along soft modes run at the step cap: with 0.1 d it rebuilt the list 11 663 times
+#: in 24 943 iterations (N = 1000, seed 1), against 954 in 21 552 with 0.2 d.
 SKIN_FRACTION_SETTLED = 0.1
 
 
@@ -601,7 +616,7 @@ def compress(
     t0 = time.perf_counter()
     dbar = float(2.0 * np.mean(p.radii))
     sysm = _System(p, mats, st, cell_dof, SKIN_FRACTION * dbar)
-    if sysm.quick_residual(sysm.evaluate()) <= OVERSHOOT_START_RESIDUAL:
+    if method != "lbfgs+hessian" and sysm.quick_residual(sysm.evaluate()) <= OVERSHOOT_START_RESIDUAL:
         _settle_skin(sysm, dbar)
     pressures = _schedule_pressures(sysm, mats, schedule, isotropic, cell_dof)
     if len(pressures) == 1:
@@ -681,7 +696,8 @@ def _run_schedule(p, sysm, pressures, st, fire, force_tol, pressure_tol, max_ite
         h_res.append(h.residual); h_pres.append(h.pressure_residual); h_t.append(h.wall_time)
         if last or not res.converged:
             break
-        _settle_skin(sysm, float(2.0 * np.mean(sysm.radii)))
+        if method != "lbfgs+hessian":
+            _settle_skin(sysm, float(2.0 * np.mean(sysm.radii)))
         _affine_prestep(sysm, pk, pressures[k + 1])
     path = " -> ".join(f"{x:.3g}" for x in pressures)
     history = CompressHistory(np.concatenate(h_it), tuple(h_stage), np.concatenate(h_res), np.concatenate(h_pres),

@@ -60,9 +60,9 @@ Measured (glass, 0.9–1.1 mm, seed 1, 100 kPa, force_tol 1e-8): N = 1000 direct
 51 964 iterations, 18.3 s; overshoot 1e7 -> 1e6 -> 1e5 Pa phi 0.6361, Z 6.175, 8 487 iterations, 6.8 s.
 N = 4000 direct phi 0.6394, Z 6.174, 198 510 iterations, 389 s; overshoot (method lbfgs) phi 0.6396,
 Z 6.175, 31 551 iterations, 43.8 s; N = 16 000 overshoot 49 949 iterations, 341 s (shared machine; Python
-loop). With the compiled iteration (:mod:`pack.fused`), medians over seeds 1-3: N = 1000 17 950 iterations,
-5.2 s; 4000 37 052, 23.9 s; 16 000 68 816, 222 s (``benchmarks/pack_relax.py``, time ~ N^1.35); over
-seeds 1-12 at N = 4000 the median is 29 968 iterations, 21.0 s. Iteration counts of the final stage
+loop). With the compiled iteration (:mod:`pack.fused`), medians over seeds 1-3 (method lbfgs):
+N = 1000 19 458 iterations, 2.7 s; 4000 37 052, 23.9 s; 16 000 68 816, 222 s (``benchmarks/pack_relax.py``,
+time ~ N^1.59); over seeds 1-12 at N = 4000 the median is 29 968 iterations, 21.0 s. Iteration counts of the final stage
 scatter by ~3x between seeds and with any change of rounding (the order of rearrangements is chaotic);
 Z is stable to 0.01. The count grows about linearly with N, and what sets it is the dynamics, not the
 conditioning (all measured): during the final-stage creep > 99 % of the non-rattler grains carry a net
@@ -217,8 +217,11 @@ class CompressResult:
 
 
 #: ``method="auto"`` adds the Newton finish up to this many grains (above, its factorisations cost more
-#: than the L-BFGS tail they replace: measured figures in the module docstring).
-NEWTON_AUTO_MAX_GRAINS = 2000
+#: than the L-BFGS tail they replace). Measured with the compiled L-BFGS (glass, 100 kPa, random starts,
+#: force_tol 1e-8, seeds 1-8, median wall time lbfgs / lbfgs+newton): N = 1000 2.03 / 3.63 s (lbfgs first
+#: in all 8), 500 0.89 / 1.47 s, 250 0.35 / 0.33 s, 100 0.10 / 0.11 s. Newton ends 100-300x below the
+#: tolerance, which is free where the two tie.
+NEWTON_AUTO_MAX_GRAINS = 250
 #: Accepted ``method`` names.
 METHODS = ("auto", "fire", "fire+newton", "lbfgs", "lbfgs+newton", "lbfgs+hessian")
 #: FIRE steps between history rows / full (rattler-aware) convergence checks.

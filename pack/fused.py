@@ -271,14 +271,15 @@ def _memory_pass(g, g_new, p, step, mem_s, mem_y, slots, h, store, a, b, sy_col,
         a[k] = an
         b[k] = bn
     if store:
-        tot = np.zeros(4)
+        a[h] = 0.0
+        b[h] = 0.0
+        sy_col[h] = 0.0
+        yy_col[h] = 0.0
         for c in range(nch):
-            for q in range(4):
-                tot[q] += part[c, 2 * m + q]
-        a[h] = tot[0]
-        b[h] = tot[1]
-        sy_col[h] = tot[2]
-        yy_col[h] = tot[3]
+            a[h] += part[c, 2 * m]
+            b[h] += part[c, 2 * m + 1]
+            sy_col[h] += part[c, 2 * m + 2]
+            yy_col[h] += part[c, 2 * m + 3]
 
 
 @numba.njit(cache=True)

@@ -99,6 +99,16 @@ def _pair_ok(s, cell, radii, skin, a, b, n0, n1, n2):
 
 
 @numba.njit(cache=True)
+def _put_pair(out_i, out_j, out_n, q, a, b, n0, n1, n2):
+    """Write pair q: grains a, b and the image shift (n0, n1, n2)."""
+    out_i[q] = a
+    out_j[q] = b
+    out_n[q, 0] = n0
+    out_n[q, 1] = n1
+    out_n[q, 2] = n2
+
+
+@numba.njit(cache=True)
 def _bin_lists(s, nb):
     """Bin of every grain and the bins' linked lists (head per bin, next per grain); s wrapped into [0, 1)."""
     n = s.shape[0]
@@ -136,12 +146,7 @@ def _grain_pairs(s, cell, radii, skin, nb, head, nxt, bx, a, fill, start, out_i,
                         n2 = -np.round(s[b, 2] - s[a, 2])
                         if _pair_ok(s, cell, radii, skin, a, b, n0, n1, n2):
                             if fill:
-                                q = start + count
-                                out_i[q] = a
-                                out_j[q] = b
-                                out_n[q, 0] = n0
-                                out_n[q, 1] = n1
-                                out_n[q, 2] = n2
+                                _put_pair(out_i, out_j, out_n, start + count, a, b, n0, n1, n2)
                             count += 1
                     b = nxt[b]
     return count
@@ -204,11 +209,7 @@ def _all_pairs(s, cell, radii, skin, span, fill, out_i, out_j, out_n):
                                 continue
                         if _pair_ok(s, cell, radii, skin, a, b, float(n0), float(n1), float(n2)):
                             if fill:
-                                out_i[count] = a
-                                out_j[count] = b
-                                out_n[count, 0] = n0
-                                out_n[count, 1] = n1
-                                out_n[count, 2] = n2
+                                _put_pair(out_i, out_j, out_n, count, a, b, n0, n1, n2)
                             count += 1
     return count
 

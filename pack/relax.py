@@ -619,26 +619,27 @@ def compress(
     t0 = time.perf_counter()
     dbar = float(2.0 * np.mean(p.radii))
     sysm = _System(p, mats, st, cell_dof, SKIN_FRACTION * dbar)
-    if method != "lbfgs+hessian" and sysm.quick_residual(sysm.evaluate()) <= OVERSHOOT_START_RESIDUAL:
+    settled = sysm.quick_residual(sysm.evaluate()) <= OVERSHOOT_START_RESIDUAL
+    if settled and method != "lbfgs+hessian":
         _settle_skin(sysm, dbar)
-    pressures = _schedule_pressures(sysm, mats, schedule, isotropic, cell_dof)
+    pressures = _schedule_pressures(sysm, mats, schedule, isotropic, cell_dof, settled)
     if len(pressures) == 1:
         return _run(p, sysm, fire, force_tol, pressure_tol, int(max_iterations), method, progress, t0, time_limit)
     return _run_schedule(p, sysm, pressures, st, fire, force_tol, pressure_tol, int(max_iterations), method,
                          progress, t0, time_limit)
 
 
-def _schedule_pressures(sysm: "_System", mats, schedule: str, isotropic: bool, cell_dof: str) -> list[float]:
-    """Stage pressures [Pa], ending with the target (module docstring, "Compression schedule")."""
+def _schedule_pressures(sysm: "_System", mats, schedule: str, isotropic: bool, cell_dof: str,
+                        settled: bool) -> list[float]:
+    """Stage pressures [Pa], ending with the target (module docstring, "Compression schedule"); ``settled``:
+    the start's quick residual is at most ``OVERSHOOT_START_RESIDUAL``."""
     p_t = sysm.p_t
     if schedule == "direct" or not isotropic or cell_dof == "fixed":
         if schedule == "overshoot" and not (isotropic and cell_dof != "fixed"):
             raise ValueError("schedule = 'overshoot' needs an isotropic pressure target and a free cell")
         return [p_t]
-    if schedule == "auto":
-        ev = sysm.evaluate()
-        if sysm.quick_residual(ev) <= OVERSHOOT_START_RESIDUAL:
-            return [p_t]
+    if schedule == "auto" and settled:
+        return [p_t]
     p_hi = min(OVERSHOOT_FACTOR * p_t, OVERSHOOT_MAX_STRESS * min(m.shear_modulus for m in mats))
     if p_hi <= OVERSHOOT_STEP * p_t:
         return [p_t]

@@ -51,6 +51,10 @@ from emt.grains import GLASS, Grain, Moduli
 __all__ = ["LawResiduals", "ElasticLaw", "emt_prefactors"]
 
 _JSON_FORMAT = "emtcal.ElasticLaw/1"
+#: smallest coordination of a mechanically stable sphere network, d + 1 = 4 in 3D (infinitely rough
+#: grains; frictionless packs jam at 2d = 6): Song, Wang & Makse 2008, Nature 453, 629. The fitted
+#: value of ``ElasticLaw.fit(positive_above=...)`` that the validation pipeline uses [-].
+Z_MIN_STABLE = 4.0
 #: Points per evaluation block: small enough for the ~10 temporaries to stay in cache (8192 x 8 B = 64 kB
 #: each); measured 2-3x faster than 65536-point blocks on 10^7 points.
 _CHUNK = 8192
@@ -185,7 +189,7 @@ class ElasticLaw:
 
     @classmethod
     def fit(cls, pressure, solid_fraction, coordination, bulk, shear, grain: Grain = GLASS,
-            degree: int = 2) -> "ElasticLaw":
+            degree: int = 2, positive_above: float | None = None) -> "ElasticLaw":
         """Fit the law to pack results (arrays of equal length, one entry per relaxed pack).
 
         What is fitted, in order (each step documented in ``residuals.notes`` when it falls back):
@@ -212,6 +216,11 @@ class ElasticLaw:
             Grain material of the packs (default :data:`emt.GLASS`); sets the EMT prefactors.
         degree : int
             Highest degree m of the polynomial c(Z) in 3/Z (0 = constant factor), >= 0.
+        positive_above : float or None
+            If given (a coordination [-], > 0; :data:`Z_MIN_STABLE` = 4 is the physical choice), the degree
+            is lowered further until c_K and c_G are positive for every Z >= max(Z_0, positive_above),
+            i.e. along the whole state relation Z(p) down to that coordination; noted in
+            ``residuals.notes``. None (default): no such check.
 
         Returns
         -------
@@ -234,6 +243,8 @@ class ElasticLaw:
         p, phi, z, k, g = arrays
         if not (isinstance(degree, (int, np.integer)) and degree >= 0):
             raise ValueError(f"degree = {degree!r} must be an integer >= 0")
+        if positive_above is not None and not (np.isfinite(positive_above) and positive_above > 0):
+            raise ValueError(f"positive_above = {positive_above!r} is outside the allowed range (0, inf) or None")
         if p.size < 2:
             raise ValueError(f"need at least 2 calibration points, got {p.size}")
         if np.any(p <= 0):
@@ -251,19 +262,36 @@ class ElasticLaw:
 
         ak, ag = emt_prefactors(grain)
         base = np.cbrt((phi * z) ** 2 * p)
-        vander = np.vander(3.0 / z, used + 1, increasing=True)
 
-        def fit_factor(ratio):
+        def fit_factor(ratio, deg):
             # minimise sum ((V c - r) / r)^2: rows scaled by 1/r.
+            vander = np.vander(3.0 / z, deg + 1, increasing=True)
             coef, *_ = np.linalg.lstsq(vander / ratio[:, None], np.ones_like(ratio), rcond=None)
             return tuple(float(c) for c in coef)
-
-        ck = fit_factor(k / (ak * base))
-        cg = fit_factor(g / (ag * base))
 
         z0, pstar, b, znote = _fit_coordination(p, z)
         if znote:
             notes.append(znote)
+        # positive_above: c(Z) is a fraction of the affine modulus, so it must stay positive wherever the
+        # state relation takes a mechanically meaningful Z, Z >= max(Z_0, positive_above) (Z(p) is
+        # monotone: 3/Z in [0, 3 / max(Z_0, positive_above)] covers every such p >= 0). A polynomial
+        # fitted over a narrow range of Z can turn negative just below it (measured: degree 2 on
+        # Z = 6.34-6.82 of 100-grain packs gave c_G < 0 at Z = 4.7, a negative shear modulus at 100 Pa
+        # in a column), so the degree is lowered until both factors are positive there (degree 0 is a
+        # positive constant).
+        deg = used
+        while True:
+            ck = fit_factor(k / (ak * base), deg)
+            cg = fit_factor(g / (ag * base), deg)
+            if positive_above is None or deg == 0:
+                break
+            x_top = 3.0 / max(z0, float(positive_above))
+            if _positive_on(ck, x_top) and _positive_on(cg, x_top):
+                break
+            deg -= 1
+        if deg < used:
+            notes.append(f"c(Z) degree reduced from {used} to {deg}: the degree-{used} fit is not positive "
+                         f"for Z >= {max(z0, float(positive_above)):.4g}")
         if np.unique(p).size == 1:
             phi0, cphi = float(np.mean(phi)), 0.0
             notes.append("phi(p) constant: a single pressure")
@@ -459,6 +487,18 @@ class ElasticLaw:
         )
 
 
+def _positive_on(coefficients, x_top: float) -> bool:
+    """True if c(x) = sum c_i x^i > 0 for every x in [0, x_top] (x_top may be inf)."""
+    c = np.asarray(coefficients, dtype=float)
+    if not c[0] > 0:
+        return False
+    if c.size == 1:
+        return True
+    roots = np.roots(c[::-1])
+    real = roots[np.abs(roots.imag) <= 1e-12 * np.maximum(1.0, np.abs(roots.real))].real
+    return not np.any((real > 0) & (real <= x_top))
+
+
 def _fit_coordination(p: np.ndarray, z: np.ndarray) -> tuple[float, float, float, str]:
     """Relative least-squares fit of Z = Z0 + (p/p*)^b with b >= 0; returns (Z0, p*, b, note)."""
 
@@ -503,7 +543,10 @@ def _fit_coordination(p: np.ndarray, z: np.ndarray) -> tuple[float, float, float
         z0_, logps, b_ = theta
         return (z0_ + np.exp(b_ * (logp - logps))) / z - 1.0
 
-    sol = optimize.least_squares(resid, [z0, -intercept / slope, slope], method="lm",
+    # polish inside the scanned range: 0 <= Z_0 < min Z and b >= 0 (an unbounded polish drifted to
+    # Z_0 = -11.2, b = 0.0125 on noisy 100-grain data, a logarithm in disguise with Z < 4 below 100 Pa)
+    sol = optimize.least_squares(resid, [min(z0, upper), -intercept / slope, slope], method="trf",
+                                 bounds=([0.0, -np.inf, 0.0], [upper, np.inf, np.inf]),
                                  xtol=1e-15, ftol=1e-15, gtol=1e-15)
     z0_, logps, b_ = (float(v) for v in sol.x)
     if not (b_ > 0 and np.isfinite(logps)):

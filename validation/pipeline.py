@@ -523,7 +523,10 @@ def fit_law(cases: list[PackCaseResult], protocol: str, z_evolution: bool):
         z = np.full_like(z, np.mean(z))  # effect off: Z does not follow p (held at its mean)
     K = np.array([c.bulk for c in use])
     G = np.array([c.shear for c in use])
-    law = Law.fit(p, phi, z, K, G)
+    # c(Z) positive for every Z >= 4 along Z(p): the columns evaluate the law far below the fit pressures
+    from emt.law import Z_MIN_STABLE
+
+    law = Law.fit(p, phi, z, K, G, positive_above=Z_MIN_STABLE)
     m = law(p, phi, z)
     rk = float(np.sqrt(np.mean((np.asarray(m.bulk) / K - 1) ** 2)))
     rg = float(np.sqrt(np.mean((np.asarray(m.shear) / G - 1) ** 2)))

@@ -194,3 +194,46 @@ def test_fit_with_coordination_falling_with_pressure_gives_constant_z():
     p, phi, z, k, g = _synthetic()
     law = ElasticLaw.fit(p, phi, z[::-1].copy(), k, g)
     assert law.coordination_exponent == 0.0 and "does not increase" in law.residuals.notes
+
+
+def test_fit_positive_above_lowers_the_degree_until_the_factors_are_positive():
+    """100-grain data of the CI scene (p, phi, Z, K, G at 1, 2, 4, 10 MPa): the degree-2 c(Z) fitted over
+    Z = 6.34-6.82 turns negative below Z ~ 5; with positive_above = 4 the degree drops until c_K, c_G > 0
+    for every Z >= 4, and the law's moduli stay positive along Z(p) down to 1 Pa."""
+    from emt.law import Z_MIN_STABLE, _positive_on
+    p = np.array([1.0e6, 2.0e6, 4.0e6, 1.0e7])
+    phi = np.array([0.6375, 0.6381, 0.6399, 0.6409])
+    z = np.array([6.343434, 6.464646, 6.747475, 6.82])
+    k = np.array([4.41157e8, 5.65409e8, 7.49173e8, 1.007518e9])
+    g = np.array([4.64646e8, 6.14269e8, 8.35336e8, 1.132314e9])
+    free = ElasticLaw.fit(p, phi, z, k, g, grain=emt.GLASS)
+    assert not _positive_on(free.shear_coefficients, 3.0 / Z_MIN_STABLE)  # the case being guarded against
+    law = ElasticLaw.fit(p, phi, z, k, g, grain=emt.GLASS, positive_above=Z_MIN_STABLE)
+    assert len(law.shear_coefficients) < len(free.shear_coefficients) and "not positive" in law.residuals.notes
+    x_top = 3.0 / max(law.coordination_offset, Z_MIN_STABLE)
+    assert _positive_on(law.bulk_coefficients, x_top) and _positive_on(law.shear_coefficients, x_top)
+    pc = np.logspace(0, 7, 50)
+    m = law(pc)
+    assert np.all(np.asarray(m.bulk) > 0) and np.all(np.asarray(m.shear) > 0)
+
+
+def test_fit_rejects_bad_positive_above():
+    with pytest.raises(ValueError, match="positive_above"):
+        ElasticLaw.fit(*_synthetic(), positive_above=-1.0)
+
+
+def test_positive_on_identities():
+    from emt.law import _positive_on
+    assert _positive_on((1.0,), np.inf) and not _positive_on((0.0,), 1.0)
+    assert _positive_on((1.0, -1.0), 0.99) and not _positive_on((1.0, -1.0), 1.0)  # root at x = 1
+    assert _positive_on((1.0, 0.0, 1.0), np.inf)  # 1 + x^2: complex roots only
+    assert not _positive_on((1.0, -3.0, 2.0), 0.6)  # roots 0.5 and 1
+
+
+def test_coordination_fit_keeps_a_non_negative_offset():
+    """Noisy Z that rises then flattens: the unbounded polish drifted to Z_0 = -11.2 (a logarithm in
+    disguise); the offset must stay in the scanned range [0, min Z)."""
+    p = np.array([1.0e6, 2.0e6, 4.0e6, 1.0e7])
+    z = np.array([6.343434, 6.464646, 6.747475, 6.82])
+    law = ElasticLaw.fit(p, np.full(4, 0.64), z, p ** (1 / 3) * 5e6, p ** (1 / 3) * 5e6, grain=emt.GLASS)
+    assert 0.0 <= law.coordination_offset < z.min() and law.coordination_exponent >= 0.0

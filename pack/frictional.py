@@ -61,6 +61,7 @@ import numba
 import numpy as np
 
 from emt import Grain, contact
+from pack.neighbours import _max_disp2
 from pack.relax import CompressHistory, CompressProgress, CompressResult, FireSpec
 from pack.state import PackState, pair_constants
 
@@ -526,17 +527,7 @@ def _fire_chunk(max_steps, s, s_build, cell0, eps_arr, radii, mass, inertia, cel
             status = 0
             break
         # rebuild criterion: largest non-affine displacement since the build plus the affine shrinkage
-        dmax = 0.0
-        for a in range(n):
-            e0 = s[a, 0] - s_build[a, 0]
-            e1 = s[a, 1] - s_build[a, 1]
-            e2 = s[a, 2] - s_build[a, 2]
-            x = e0 * cell[0, 0] + e1 * cell[1, 0] + e2 * cell[2, 0]
-            y = e0 * cell[0, 1] + e1 * cell[1, 1] + e2 * cell[2, 1]
-            z = e0 * cell[0, 2] + e1 * cell[1, 2] + e2 * cell[2, 2]
-            d2 = x * x + y * y + z * z
-            if d2 > dmax:
-                dmax = d2
+        dmax = _max_disp2(s, s_build, cell)
         shrink = 1.0 - np.exp(eps - eps_build)
         if shrink < 0.0:
             shrink = 0.0

@@ -52,7 +52,7 @@ import numba
 import numpy as np
 
 from pack.forces import PAIR_CHUNKS, _evaluate_chunked
-from pack.neighbours import _max_disp2
+from pack.neighbours import _disp2
 
 __all__ = ["lbfgs_block", "BLOCK_BUDGET", "BLOCK_CHECK", "BLOCK_REBUILD", "BLOCK_STALLED"]
 
@@ -208,6 +208,119 @@ def _trial(s, inv_cell, p, step, dbar, s_try):
         d2 = (step * p[3 * a + 2]) * dbar
         for c in range(3):
             s_try[a, c] = s[a, c] + (d0 * inv_cell[0, c] + d1 * inv_cell[1, c] + d2 * inv_cell[2, c])
+
+
+@numba.njit(cache=True, parallel=True)
+def _direction_chunked(g, gamma, mem_s, mem_y, slots, cs, cy, p, part):
+    """:func:`_direction` over ``part.shape[0]`` fixed coordinate chunks on numba threads: the same p to
+    the last bit (each coordinate sums its terms in the same order), with g . p summed per chunk and the
+    chunk sums added in chunk order (thread-count independent). The chunks are the coordinate chunks of
+    :func:`_memory_pass`, so each thread reads the share of the memory that the memory pass just read
+    into its own core's cache. ``part`` is a work array (chunks, >= 2). Returns (g . p, max |p|)."""
+    nd = g.shape[0]
+    nch = part.shape[0]
+    m = slots.shape[0]
+    for c in numba.prange(nch):
+        lo = nd * c // nch
+        hi = nd * (c + 1) // nch
+        for t in range(lo, hi):
+            p[t] = -gamma * g[t]
+        for ii in range(m):
+            k = slots[ii]
+            c1 = cs[k]
+            c2 = cy[k]
+            rs = mem_s[k]
+            ry = mem_y[k]
+            for t in range(lo, hi):
+                p[t] -= c1 * rs[t] + c2 * ry[t]
+        acc = 0.0
+        big = 0.0
+        for t in range(lo, hi):
+            acc += g[t] * p[t]
+            v = abs(p[t])
+            if v > big:
+                big = v
+        part[c, 0] = acc
+        part[c, 1] = big
+    slope = 0.0
+    biggest = 0.0
+    for c in range(nch):
+        slope += part[c, 0]
+        if part[c, 1] > biggest:
+            biggest = part[c, 1]
+    return slope, biggest
+
+
+@numba.njit(cache=True, parallel=True)
+def _trial_disp2(s, inv_cell, p, step, dbar, s_try, s_ref, cell_try, part):
+    """:func:`_trial`, and in the same pass over the grains ``pack.neighbours._max_disp2(s_try, s_ref,
+    cell_try)`` (the half-skin test's largest displacement since the list was built [m^2]), over
+    ``part.shape[0]`` fixed grain chunks on numba threads (a maximum: independent of the thread count)."""
+    n = s.shape[0]
+    nch = part.shape[0]
+    for c in numba.prange(nch):
+        best = 0.0
+        for a in range(n * c // nch, n * (c + 1) // nch):
+            d0 = (step * p[3 * a]) * dbar
+            d1 = (step * p[3 * a + 1]) * dbar
+            d2 = (step * p[3 * a + 2]) * dbar
+            for q in range(3):
+                s_try[a, q] = s[a, q] + (d0 * inv_cell[0, q] + d1 * inv_cell[1, q] + d2 * inv_cell[2, q])
+            v = _disp2(s_try, s_ref, cell_try, a)
+            if v > best:
+                best = v
+        part[c, 0] = best
+    best = 0.0
+    for c in range(nch):
+        if part[c, 0] > best:
+            best = part[c, 0]
+    return best
+
+
+@numba.njit(cache=True, parallel=True)
+def _gradient_pair(forces, virial, volume, target, basis, f0, L, g_new, g, p, step, part):
+    """:func:`_gradient` into ``g_new``, and in the same pass the inner products of the candidate L-BFGS
+    pair s = step p, y = g_new - g: returns (s . y, y . y, g_new . p). Grain coordinates run over
+    ``part.shape[0]`` fixed grain chunks on numba threads (chunk sums added in chunk order), the cell
+    strains last, serially (thread-count independent)."""
+    n = forces.shape[0]
+    nch = part.shape[0]
+    for c in numba.prange(nch):
+        spy = 0.0
+        ypy = 0.0
+        gnp = 0.0
+        for a in range(n * c // nch, n * (c + 1) // nch):
+            for q in range(3):
+                t = 3 * a + q
+                gv = -forces[a, q] / f0
+                g_new[t] = gv
+                yv = gv - g[t]
+                spy += (step * p[t]) * yv
+                ypy += yv * yv
+                gnp += gv * p[t]
+        part[c, 0] = spy
+        part[c, 1] = ypy
+        part[c, 2] = gnp
+    spy = 0.0
+    ypy = 0.0
+    gnp = 0.0
+    for c in range(nch):
+        spy += part[c, 0]
+        ypy += part[c, 1]
+        gnp += part[c, 2]
+    for m in range(basis.shape[0]):
+        acc = 0.0
+        for a in range(3):
+            for b in range(3):
+                acc += (volume * target[a, b] - virial[a, b]) * basis[m, a, b]
+        t = 3 * n + m
+        gv = acc / (L * f0)
+        g_new[t] = gv
+        yv = gv - g[t]
+        spy += (step * p[t]) * yv
+        ypy += yv * yv
+        gnp += gv * p[t]
+    return spy, ypy, gnp
 
 
 @numba.njit(cache=True, parallel=True)
@@ -405,7 +518,7 @@ def lbfgs_block(s, cell, inv_cell, pi, pj, shift, e_star, r_star, radii, s_ref, 
             gamma = _compact_coefficients(sy, yy, av, bv, slots, cs, cy, zc, vc, uc)
         else:
             gamma = cap / max(_absmax(g), 1e-300)
-        slope, biggest = _direction(g, gamma, mem_s, mem_y, slots, cs, cy, p)
+        slope, biggest = _direction_chunked(g, gamma, mem_s, mem_y, slots, cs, cy, p, mpart)
         reset = False
         if not slope < 0:  # not a descent direction: restart the memory with steepest descent
             reset = True
@@ -425,6 +538,8 @@ def lbfgs_block(s, cell, inv_cell, pi, pj, shift, e_star, r_star, radii, s_ref, 
         v_old = scal[4]
         noise = noise_rel * (abs(u_old) + p_t * v_old) / e_scale
         accepted = False
+        spy = 0.0
+        ypy = 0.0
         for _ls in range(LINE_SEARCH_HALVINGS):
             # trial point: s + (step p dbar) @ inv_cell, then cell @ (I + sum de_m B_m)^T
             for a in range(3):
@@ -438,8 +553,7 @@ def lbfgs_block(s, cell, inv_cell, pi, pj, shift, e_star, r_star, radii, s_ref, 
             for a in range(3):
                 for b in range(3):
                     cell_try[a, b] = cell[a, 0] * fmat[b, 0] + cell[a, 1] * fmat[b, 1] + cell[a, 2] * fmat[b, 2]
-            _trial(s, inv_cell, p, step, dbar, s_try)
-            u2 = _max_disp2(s_try, s_ref, cell_try)
+            u2 = _trial_disp2(s, inv_cell, p, step, dbar, s_try, s_ref, cell_try, mpart)
             # half-skin rule (pack.neighbours.needs_rebuild): the caller rebuilds and runs this iteration
             strain2 = 0.0
             for a in range(3):
@@ -456,11 +570,11 @@ def lbfgs_block(s, cell, inv_cell, pi, pj, shift, e_star, r_star, radii, s_ref, 
             dh = ((energy - u_old) + p_t * (vol - v_old)) / e_scale
             if np.isfinite(dh) and dh <= ARMIJO_C1 * step * slope:
                 accepted = True
-                _gradient(f_try, vir_try, vol, target, basis, f0, L, g_new)
+                spy, ypy, _gnp = _gradient_pair(f_try, vir_try, vol, target, basis, f0, L, g_new, g, p, step, mpart)
                 break
             if np.isfinite(dh) and abs(dh) <= noise:
-                _gradient(f_try, vir_try, vol, target, basis, f0, L, g_new)
-                if _dot(g_new, p) <= (2.0 * WOLFE_DELTA - 1.0) * slope:
+                spy, ypy, gnp = _gradient_pair(f_try, vir_try, vol, target, basis, f0, L, g_new, g, p, step, mpart)
+                if gnp <= (2.0 * WOLFE_DELTA - 1.0) * slope:
                     accepted = True
                     break
             step *= 0.5
@@ -471,13 +585,7 @@ def lbfgs_block(s, cell, inv_cell, pi, pj, shift, e_star, r_star, radii, s_ref, 
         # ---- memory update (pairs with s.y > 0 only), then the new point becomes current
         if reset:
             cnt_mem = 0
-        spy = 0.0
-        ypy = 0.0
-        for t in range(nd):
-            yv = g_new[t] - g[t]
-            spy += (step * p[t]) * yv
-            ypy += yv * yv
-        store = spy > 1e-12 * ypy and spy > 0
+        store = spy > 1e-12 * ypy and spy > 0  # s . y and y . y from _gradient_pair
         if store and cnt_mem == mem:  # the oldest pair (slot head) is overwritten
             keep = _chrono(head, cnt_mem, mem)[1:]
         else:

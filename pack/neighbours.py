@@ -279,16 +279,22 @@ def build_neighbours(
 def _max_disp2(s, s_ref, cell):
     best = 0.0
     for a in range(s.shape[0]):
-        d0 = s[a, 0] - s_ref[a, 0]
-        d1 = s[a, 1] - s_ref[a, 1]
-        d2 = s[a, 2] - s_ref[a, 2]
-        x = d0 * cell[0, 0] + d1 * cell[1, 0] + d2 * cell[2, 0]
-        y = d0 * cell[0, 1] + d1 * cell[1, 1] + d2 * cell[2, 1]
-        z = d0 * cell[0, 2] + d1 * cell[1, 2] + d2 * cell[2, 2]
-        v = x * x + y * y + z * z
+        v = _disp2(s, s_ref, cell, a)
         if v > best:
             best = v
     return best
+
+
+@numba.njit(cache=True, inline="always")
+def _disp2(s, s_ref, cell, a):
+    """|(s_a - s_ref_a) @ cell|^2 [m^2]: grain a's displacement since the list was built."""
+    d0 = s[a, 0] - s_ref[a, 0]
+    d1 = s[a, 1] - s_ref[a, 1]
+    d2 = s[a, 2] - s_ref[a, 2]
+    x = d0 * cell[0, 0] + d1 * cell[1, 0] + d2 * cell[2, 0]
+    y = d0 * cell[0, 1] + d1 * cell[1, 1] + d2 * cell[2, 1]
+    z = d0 * cell[0, 2] + d1 * cell[1, 2] + d2 * cell[2, 2]
+    return x * x + y * y + z * z
 
 
 def needs_rebuild(nl: NeighbourList, s: np.ndarray, cell: np.ndarray) -> bool:

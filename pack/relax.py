@@ -99,7 +99,8 @@ import scipy.sparse.linalg as spla
 from emt import Grain
 from pack.fused import (ARMIJO_C1, BLOCK_BUDGET, BLOCK_REBUILD, BLOCK_STALLED, LINE_SEARCH_HALVINGS,
                         WOLFE_DELTA, _dot, _max_force, _residuals, lbfgs_block)
-from pack.forces import ForceEval, cell_basis, cell_gradient, contact_arrays, enthalpy_hessian, evaluate
+from pack.forces import (ForceEval, cell_basis, cell_gradient, contact_arrays, contact_pairs, enthalpy_hessian,
+                         evaluate)
 from pack.generate import as_grains
 from pack.linalg import SymmetricLU
 from pack.neighbours import build_neighbours, material_tables, needs_rebuild
@@ -425,7 +426,7 @@ class _System:
 
     def residual(self, ev: ForceEval) -> tuple[float, np.ndarray]:
         """Rattler-aware force residual and the rattler mask."""
-        i, j, _, _, _, _ = self.contacts()
+        i, j = contact_pairs(self.s, self.cell, self.nl, self.radii)
         ratt, _ = rattlers(len(self.radii), i, j)
         if ev.n_contacts == 0 or ev.mean_force <= 0:
             return float("inf"), ratt

@@ -5,7 +5,7 @@ import pytest
 
 import emt
 from emt import contact
-from pack.forces import cell_basis, cell_gradient, enthalpy_hessian, evaluate
+from pack.forces import cell_basis, cell_gradient, contact_arrays, contact_pairs, enthalpy_hessian, evaluate
 from pack.neighbours import build_neighbours, material_tables
 from pack.state import PackState
 
@@ -195,3 +195,15 @@ def test_gauss_newton_hessian_is_positive_semidefinite():
     h, _ = enthalpy_hessian(s, p.cell, nl, p.radii, free, cell_basis("full"), 1e5 * np.eye(3), gauss_newton=True)
     w = np.linalg.eigvalsh(h.toarray())
     assert w.min() >= -PSD_ROUNDOFF * w.max()
+
+
+def test_contact_pairs_are_the_pairs_of_contact_arrays():
+    """The light contact test used by the relaxation's residual keeps exactly the pairs of contact_arrays
+    (same arithmetic), in a pack with both contacts and candidate pairs that do not touch."""
+    from pack.generate import random_pack
+    state = random_pack(n=60, seed=SEED, solid_fraction=0.66)
+    s, nl = _setup(state, skin=0.2e-3)
+    i, j, _, _, _, _ = contact_arrays(s, state.cell, nl, state.radii)
+    ci, cj = contact_pairs(s, state.cell, nl, state.radii)
+    assert 0 < i.size < nl.count
+    assert np.array_equal(ci, i) and np.array_equal(cj, j)

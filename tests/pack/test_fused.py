@@ -74,6 +74,48 @@ def test_compact_form_equals_two_loop_recursion():
     assert slope == pytest.approx(float(g @ p)) and biggest == pytest.approx(np.abs(p).max())
 
 
+def test_chunked_direction_equals_the_serial_pass():
+    """Each coordinate of p sums the same terms in the same order in both passes: p to the last bit;
+    g . p is summed per chunk, so only to round-off."""
+    rng = np.random.default_rng(2)
+    nd, m = 1001, relax.LBFGS_MEMORY  # not a multiple of the chunk count
+    mem_s, mem_y = rng.standard_normal((m, nd)), rng.standard_normal((m, nd))
+    g, cs, cy = rng.standard_normal(nd), rng.standard_normal(m), rng.standard_normal(m)
+    slots = fused._chrono(4, m, m)
+    p_ref, p = np.empty(nd), np.empty(nd)
+    slope_ref, big_ref = fused._direction(g, 0.7, mem_s, mem_y, slots, cs, cy, p_ref)
+    slope, big = fused._direction_chunked(g, 0.7, mem_s, mem_y, slots, cs, cy, p, np.empty((PAIR_CHUNKS, 2)))
+    assert np.array_equal(p, p_ref) and big == big_ref
+    assert slope == pytest.approx(slope_ref, rel=ROUND_OFF)
+
+
+def test_fused_trial_pass_equals_trial_and_half_skin_displacement(system):
+    from pack.neighbours import _max_disp2
+    rng = np.random.default_rng(3)
+    n = len(system.radii)
+    p = rng.standard_normal(3 * n + 6)
+    cell_try = system.cell * (1.0 + 1e-3)
+    ref, s_try = np.empty_like(system.s), np.empty_like(system.s)
+    fused._trial(system.s, system.inv_cell, p, 0.3, 1e-3, ref)
+    u2 = fused._trial_disp2(system.s, system.inv_cell, p, 0.3, 1e-3, s_try, system.nl.s_ref, cell_try,
+                            np.empty((PAIR_CHUNKS, 2)))
+    assert np.array_equal(s_try, ref) and u2 == _max_disp2(ref, system.nl.s_ref, cell_try)
+
+
+def test_fused_gradient_pass_equals_gradient_and_pair_products(system):
+    rng = np.random.default_rng(4)
+    ev = system.evaluate()
+    nd = 3 * len(system.radii) + system.basis.shape[0]
+    g, p = rng.standard_normal(nd), rng.standard_normal(nd)
+    ref, g_new = np.empty(nd), np.empty(nd)
+    args = (ev.forces, ev.virial, system.volume, system.target, system.basis, 1e-2, 3.0)
+    fused._gradient(*args, ref)
+    spy, ypy, gnp = fused._gradient_pair(*args, g_new, g, p, 0.4, np.empty((PAIR_CHUNKS, 3)))
+    assert np.array_equal(g_new, ref)
+    y = ref - g
+    assert spy == pytest.approx(float(0.4 * p @ y), rel=ROUND_OFF)
+    assert ypy == pytest.approx(float(y @ y), rel=ROUND_OFF) and gnp == pytest.approx(float(ref @ p), rel=ROUND_OFF)
+
 def test_gram_data_updated_in_the_block_equals_a_fresh_build():
     """The block updates s_i . y_j and y_i . y_j by differences of inner products with g; after many
     iterations they must still equal the inner products of the stored pairs."""

@@ -126,8 +126,10 @@ def _sep(s, cell, shift, a, b, c):
 
 
 @numba.njit(cache=True, inline="always")
-def _pair(s, cell, shift, e_star, r_star, radii, a, b, c):
-    """Pair c (grains a, b): (in contact, branch x, y, z [m], r^2 [m^2], normal, force f, stiffness k, energy)."""
+def _pair(s, cell, shift, e_star, r_star, radii, a, b, c, stiff):
+    """Pair c (grains a, b): (in contact, branch x, y, z [m], r^2 [m^2], force on b fx, fy, fz [N], its
+    magnitude f [N], stiffness k [N/m] (0 unless ``stiff``), energy [J]). The force is f l / |l| along the
+    branch l: central, so the contact's virial f_a l_b is symmetric."""
     x, y, z = _sep(s, cell, shift, a, b, c)
     r2 = x * x + y * y + z * z
     rsum = radii[a] + radii[b]
@@ -135,53 +137,52 @@ def _pair(s, cell, shift, e_star, r_star, radii, a, b, c):
         return False, x, y, z, r2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     r = np.sqrt(r2)
     delta = rsum - r
-    if r > 1e-12 * rsum:
-        nx, ny, nz = x / r, y / r, z / r
-    else:  # coincident centres: any direction is a valid normal; choose x
-        nx, ny, nz = 1.0, 0.0, 0.0
     f = _hertz_force(delta, e_star[c], r_star[c])
-    k = _hertz_stiffness(delta, e_star[c], r_star[c])
+    k = _hertz_stiffness(delta, e_star[c], r_star[c]) if stiff else 0.0
     e = _hertz_energy(delta, e_star[c], r_star[c])
-    return True, x, y, z, r2, nx, ny, nz, f, k, e
+    if r > 1e-12 * rsum:
+        fr = f / r
+        return True, x, y, z, r2, fr * x, fr * y, fr * z, f, k, e
+    # coincident centres: any direction is a valid normal; choose x
+    return True, x, y, z, r2, f, 0.0, 0.0, f, k, e
 
 
 @numba.njit(cache=True)
-def _accumulate(s, cell, pi, pj, shift, e_star, r_star, radii, lo, hi, forces, count, ksum, out):
-    """Add pairs lo..hi-1 to ``forces``, ``count``, ``ksum``; out[:13] = (energy U [J], sum f [N],
-    sum k r^2 [N m], contacts, virial row by row [N m]) of these pairs."""
+def _accumulate(s, cell, pi, pj, shift, e_star, r_star, radii, lo, hi, forces, count, ksum, out, stiff):
+    """Add pairs lo..hi-1 to ``forces``, ``count`` and (when ``stiff``) ``ksum``; out[:13] = (energy U [J],
+    sum f [N], sum k r^2 [N m] (0 unless ``stiff``), contacts, virial row by row [N m]) of these pairs.
+    Without ``stiff`` the stiffness k is not computed (the L-BFGS block does not use it)."""
     energy = 0.0
     fsum = 0.0
     kr2 = 0.0
     ncon = 0.0
-    v00 = v01 = v02 = v10 = v11 = v12 = v20 = v21 = v22 = 0.0  # in registers, not in a shared array
+    v00 = v01 = v02 = v11 = v12 = v22 = 0.0  # in registers, not in a shared array; symmetric (central forces)
     for c in range(lo, hi):
         a = pi[c]
         b = pj[c]
-        hit, x, y, z, r2, nx, ny, nz, f, k, e = _pair(s, cell, shift, e_star, r_star, radii, a, b, c)
+        hit, x, y, z, r2, fx, fy, fz, f, k, e = _pair(s, cell, shift, e_star, r_star, radii, a, b, c, stiff)
         if not hit:
             continue
         energy += e
-        forces[a, 0] -= f * nx
-        forces[a, 1] -= f * ny
-        forces[a, 2] -= f * nz
-        forces[b, 0] += f * nx
-        forces[b, 1] += f * ny
-        forces[b, 2] += f * nz
-        v00 += f * nx * x
-        v01 += f * nx * y
-        v02 += f * nx * z
-        v10 += f * ny * x
-        v11 += f * ny * y
-        v12 += f * ny * z
-        v20 += f * nz * x
-        v21 += f * nz * y
-        v22 += f * nz * z
+        forces[a, 0] -= fx
+        forces[a, 1] -= fy
+        forces[a, 2] -= fz
+        forces[b, 0] += fx
+        forces[b, 1] += fy
+        forces[b, 2] += fz
+        v00 += fx * x
+        v01 += fx * y
+        v02 += fx * z
+        v11 += fy * y
+        v12 += fy * z
+        v22 += fz * z
         count[a] += 1
         count[b] += 1
-        ksum[a] += k
-        ksum[b] += k
+        if stiff:
+            ksum[a] += k
+            ksum[b] += k
+            kr2 += k * r2
         fsum += f
-        kr2 += k * r2
         ncon += 1.0
     out[0] = energy
     out[1] = fsum
@@ -190,18 +191,18 @@ def _accumulate(s, cell, pi, pj, shift, e_star, r_star, radii, lo, hi, forces, c
     out[4] = v00
     out[5] = v01
     out[6] = v02
-    out[7] = v10
+    out[7] = v01
     out[8] = v11
     out[9] = v12
-    out[10] = v20
-    out[11] = v21
+    out[10] = v02
+    out[11] = v12
     out[12] = v22
 
 
 @numba.njit(cache=True)
 def _evaluate(s, cell, pi, pj, shift, e_star, r_star, radii, forces, virial, count, ksum):
     out = np.empty(13)
-    _accumulate(s, cell, pi, pj, shift, e_star, r_star, radii, 0, pi.shape[0], forces, count, ksum, out)
+    _accumulate(s, cell, pi, pj, shift, e_star, r_star, radii, 0, pi.shape[0], forces, count, ksum, out, True)
     for t in range(9):
         virial[t // 3, t % 3] += out[4 + t]
     return out[0], out[1], out[2], int(out[3])
@@ -214,7 +215,7 @@ PAIR_CHUNKS = 4
 
 @numba.njit(cache=True, parallel=True)
 def _evaluate_chunked(s, cell, pi, pj, shift, e_star, r_star, radii, forces, virial, count, ksum,
-                      fb, cb, kb, sums):
+                      fb, cb, kb, sums, stiff=True):
     """:func:`_evaluate` over ``fb.shape[0]`` fixed pair chunks in parallel (numba ``prange``).
 
     Each chunk accumulates into its own buffers (``fb`` (C, N, 3), ``cb``, ``kb``; the virial in
@@ -229,7 +230,7 @@ def _evaluate_chunked(s, cell, pi, pj, shift, e_star, r_star, radii, forces, vir
         cb[ch] = 0
         kb[ch] = 0.0
         _accumulate(s, cell, pi, pj, shift, e_star, r_star, radii, m * ch // nch, m * (ch + 1) // nch, fb[ch],
-                    cb[ch], kb[ch], sums[ch])
+                    cb[ch], kb[ch], sums[ch], stiff)
     for a in numba.prange(n):
         f0 = fb[0, a, 0]
         f1 = fb[0, a, 1]

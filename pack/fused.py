@@ -210,6 +210,50 @@ def _trial(s, inv_cell, p, step, dbar, s_try):
             s_try[a, c] = s[a, c] + (d0 * inv_cell[0, c] + d1 * inv_cell[1, c] + d2 * inv_cell[2, c])
 
 
+@numba.njit(cache=True, inline="always")
+def _dots4(mem_s, mem_y, slots, ii, v, lo, hi, part, c):
+    """part[c, 2 (ii+u)] = s_k . v and part[c, 2 (ii+u) + 1] = y_k . v over t in [lo, hi), k = slots[ii+u],
+    u = 0..3, in one sweep (each sum in t order, as four separate sweeps would give)."""
+    s0, s1, s2, s3 = mem_s[slots[ii]], mem_s[slots[ii + 1]], mem_s[slots[ii + 2]], mem_s[slots[ii + 3]]
+    y0, y1, y2, y3 = mem_y[slots[ii]], mem_y[slots[ii + 1]], mem_y[slots[ii + 2]], mem_y[slots[ii + 3]]
+    a0 = a1 = a2 = a3 = 0.0
+    b0 = b1 = b2 = b3 = 0.0
+    for t in range(lo, hi):
+        vt = v[t]
+        a0 += s0[t] * vt
+        b0 += y0[t] * vt
+        a1 += s1[t] * vt
+        b1 += y1[t] * vt
+        a2 += s2[t] * vt
+        b2 += y2[t] * vt
+        a3 += s3[t] * vt
+        b3 += y3[t] * vt
+    part[c, 2 * ii] = a0
+    part[c, 2 * ii + 1] = b0
+    part[c, 2 * ii + 2] = a1
+    part[c, 2 * ii + 3] = b1
+    part[c, 2 * ii + 4] = a2
+    part[c, 2 * ii + 5] = b2
+    part[c, 2 * ii + 6] = a3
+    part[c, 2 * ii + 7] = b3
+
+
+@numba.njit(cache=True, inline="always")
+def _axpy8(p, mem_s, mem_y, slots, ii, cs, cy, lo, hi):
+    """p[t] -= cs_k s_k[t] + cy_k y_k[t] for k = slots[ii], ..., slots[ii+3] in that order, t in [lo, hi),
+    in one sweep over p (the same operations, in the same order, as four :func:`_axpy2` sweeps)."""
+    k0, k1, k2, k3 = slots[ii], slots[ii + 1], slots[ii + 2], slots[ii + 3]
+    s0, s1, s2, s3 = mem_s[k0], mem_s[k1], mem_s[k2], mem_s[k3]
+    y0, y1, y2, y3 = mem_y[k0], mem_y[k1], mem_y[k2], mem_y[k3]
+    e0, e1, e2, e3 = cs[k0], cs[k1], cs[k2], cs[k3]
+    f0, f1, f2, f3 = cy[k0], cy[k1], cy[k2], cy[k3]
+    for t in range(lo, hi):
+        v = p[t] - (e0 * s0[t] + f0 * y0[t])
+        v = v - (e1 * s1[t] + f1 * y1[t])
+        v = v - (e2 * s2[t] + f2 * y2[t])
+        p[t] = v - (e3 * s3[t] + f3 * y3[t])
+
+
 @numba.njit(cache=True, parallel=True)
 def _direction_chunked(g, gamma, mem_s, mem_y, slots, cs, cy, p, part):
     """:func:`_direction` over ``part.shape[0]`` fixed coordinate chunks on numba threads: the same p to
@@ -225,7 +269,11 @@ def _direction_chunked(g, gamma, mem_s, mem_y, slots, cs, cy, p, part):
         hi = nd * (c + 1) // nch
         for t in range(lo, hi):
             p[t] = -gamma * g[t]
-        for ii in range(m):
+        ii = 0
+        while ii + 4 <= m:  # four pairs per sweep over p, subtracted in slot order as by _axpy2
+            _axpy8(p, mem_s, mem_y, slots, ii, cs, cy, lo, hi)
+            ii += 4
+        while ii < m:
             k = slots[ii]
             c1 = cs[k]
             c2 = cy[k]
@@ -233,6 +281,7 @@ def _direction_chunked(g, gamma, mem_s, mem_y, slots, cs, cy, p, part):
             ry = mem_y[k]
             for t in range(lo, hi):
                 p[t] -= c1 * rs[t] + c2 * ry[t]
+            ii += 1
         acc = 0.0
         big = 0.0
         for t in range(lo, hi):
@@ -342,7 +391,11 @@ def _memory_pass(g, g_new, p, step, mem_s, mem_y, slots, h, store, a, b, sy_col,
     for c in numba.prange(nch):
         lo = nd * c // nch
         hi = nd * (c + 1) // nch
-        for ii in range(m):
+        ii = 0
+        while ii + 4 <= m:  # four pairs per sweep: each g_new[t] is loaded once for 8 products
+            _dots4(mem_s, mem_y, slots, ii, g_new, lo, hi, part, c)
+            ii += 4
+        while ii < m:
             rs = mem_s[slots[ii]]
             ry = mem_y[slots[ii]]
             acc_s = 0.0
@@ -352,6 +405,7 @@ def _memory_pass(g, g_new, p, step, mem_s, mem_y, slots, h, store, a, b, sy_col,
                 acc_y += ry[t] * g_new[t]
             part[c, 2 * ii] = acc_s
             part[c, 2 * ii + 1] = acc_y
+            ii += 1
         if store:
             rs = mem_s[h]
             ry = mem_y[h]
@@ -566,7 +620,7 @@ def lbfgs_block(s, cell, inv_cell, pi, pj, shift, e_star, r_star, radii, s_ref, 
                 return BLOCK_REBUILD, k
             vol = _inv3(cell_try, inv_try)
             energy, fsum, kr2, ncon = _evaluate_chunked(s_try, cell_try, pi, pj, shift, e_star, r_star, radii,
-                                                        f_try, vir_try, cnt_try, k_try, fb, cb, kb, sums)
+                                                        f_try, vir_try, cnt_try, k_try, fb, cb, kb, sums, False)
             dh = ((energy - u_old) + p_t * (vol - v_old)) / e_scale
             if np.isfinite(dh) and dh <= ARMIJO_C1 * step * slope:
                 accepted = True

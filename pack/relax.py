@@ -804,6 +804,8 @@ def _run(p, sysm: _System, fire: FireSpec, force_tol, pressure_tol, max_iteratio
             n_pos = 0
             continue
         # ---- one FIRE 2.0 step (reduced units)
+        if not np.isfinite(ev.cell_stiffness):  # an evaluation of the L-BFGS block carries no stiffness
+            ev = sysm.evaluate()
         force = np.empty(3 * n + ncell)
         force[: 3 * n] = ev.forces.ravel() / f0
         if ncell:
@@ -987,10 +989,13 @@ class _LbfgsState:
 
     @property
     def ev(self) -> ForceEval:
+        """The current evaluation. From the compiled block it carries no contact stiffness (the block's
+        evaluation skips it: L-BFGS does not use it): ``stiffness_sum`` and ``cell_stiffness`` are NaN, and a
+        consumer that needs them (the FIRE time-step bound) evaluates afresh."""
         if self._ev is None:
             b = self.buffers
             self._ev = ForceEval(b["forces"].copy(), float(b["scal"][0]), b["virial"].copy(), b["count"].copy(),
-                                 b["ksum"].copy(), int(b["scal"][3]), float(b["scal"][1]), float(b["scal"][2]))
+                                 np.full(self.n, np.nan), int(b["scal"][3]), float(b["scal"][1]), float("nan"))
         return self._ev
 
     def run_block(self, sysm: _System, k: int, kmax: int, cap: float, dbar: float, force_tol: float, switch: float):

@@ -45,6 +45,41 @@ def test_chunked_evaluation_equals_serial(system):
     np.testing.assert_allclose(k, ref.stiffness_sum, rtol=ROUND_OFF)
 
 
+def test_block_evaluation_without_stiffness_has_the_same_forces(system):
+    """The L-BFGS block evaluates without the contact stiffness: forces, energy, virial and contacts are
+    those of the full evaluation bit for bit (the same operations), the stiffness sums stay zero."""
+    nl, n = system.nl, len(system.radii)
+    out = []
+    for stiff in (True, False):
+        f, v, c, k = np.zeros((n, 3)), np.zeros((3, 3)), np.zeros(n, np.int64), np.zeros(n)
+        fb, cb, kb = np.empty((PAIR_CHUNKS, n, 3)), np.empty((PAIR_CHUNKS, n), np.int64), np.empty((PAIR_CHUNKS, n))
+        sums = _evaluate_chunked(system.s, system.cell, nl.i, nl.j, nl.shift, nl.e_star, nl.r_star, system.radii,
+                                 f, v, c, k, fb, cb, kb, np.empty((PAIR_CHUNKS, 13)), stiff)
+        out.append((f, v, c, k, sums))
+    (f1, v1, c1, k1, s1), (f2, v2, c2, k2, s2) = out
+    assert np.array_equal(f1, f2) and np.array_equal(v1, v2) and np.array_equal(c1, c2)
+    assert s1[0] == s2[0] and s1[1] == s2[1] and s1[3] == s2[3]
+    assert np.all(k2 == 0) and s2[2] == 0 and np.all(k1 >= 0) and k1.max() > 0
+
+
+def test_virial_of_central_forces_is_symmetric(system):
+    v = system.evaluate().virial
+    assert np.array_equal(v, v.T)
+
+
+def test_lbfgs_state_evaluation_flags_the_missing_stiffness():
+    p = pack.random_pack(n=N, seed=SEED)
+    sysm = relax._System(p, (emt.GLASS,), np.eye(3) * 1e7, "full", relax.SKIN_FRACTION * 1e-3)
+    n, ncell = len(sysm.radii), sysm.basis.shape[0]
+    dbar = float(2.0 * np.mean(sysm.radii))
+    st = relax._LbfgsState(sysm.evaluate(), n, ncell, 0.5 * np.sqrt(n) * dbar, sysm.p_t * dbar * dbar, sysm)
+    cap = relax.LBFGS_MAX_STEP * float(np.min(sysm.radii)) / dbar
+    code, k = st.run_block(sysm, 0, 5, cap, dbar, 0.0, 0.0)
+    assert k > 0 and code != fused.BLOCK_STALLED
+    ev = st.ev
+    assert np.all(np.isnan(ev.stiffness_sum)) and np.isnan(ev.cell_stiffness)
+    assert np.all(np.isfinite(ev.forces)) and np.isfinite(ev.energy)
+
 def _random_memory(nd, m, rng):
     """Curvature pairs of a random SPD quadratic (s . y > 0), as L-BFGS would store them."""
     a = rng.standard_normal((nd, nd))

@@ -75,10 +75,16 @@ def main() -> None:
     for n in args.sizes:
         mine = [r for r in rows if r["n"] == n]
         if all(r["converged"] for r in mine):
+            wall = [r["wall_time_s"] for r in mine]
             medians.append({"n": n, "seeds": len(mine),
-                            "median_wall_time_s": float(np.median([r["wall_time_s"] for r in mine])),
+                            "median_wall_time_s": float(np.median(wall)),
                             "median_cpu_time_s": float(np.median([r["cpu_time_s"] for r in mine])),
-                            "median_iterations": float(np.median([r["iterations"] for r in mine]))})
+                            "median_iterations": float(np.median([r["iterations"] for r in mine])),
+                            # the iteration count of one start scatters ~3x (chaotic rearrangements), so
+                            # a median of a few starts is itself uncertain: the spread and the mean go along
+                            "wall_time_range_s": [float(np.min(wall)), float(np.max(wall))],
+                            "mean_wall_time_s": float(np.mean(wall)),
+                            "ms_per_iteration": float(1e3 * np.sum(wall) / np.sum([r["iterations"] for r in mine]))})
     ns = np.array([m["n"] for m in medians], float)
     ts = np.array([m["median_wall_time_s"] for m in medians], float)
     cs = np.array([m["median_cpu_time_s"] for m in medians], float)

@@ -15,19 +15,27 @@ Python only for what Python does better or rarely:
   Python, where the list is rebuilt);
 - when the line search fails.
 
-Three things make the compiled iteration cheaper than a transcription of the Python one:
+What makes the compiled iteration cheaper than a transcription of the Python one:
 
 - the direction uses the compact form of the L-BFGS matrix (Byrd, Nocedal & Schnabel 1994), which
-  reads the memory twice per iteration instead of 4m times (:func:`lbfgs_block`);
+  reads the memory twice per iteration instead of 4m times (:func:`lbfgs_block`), and both reads sweep
+  four memory pairs at a time (:func:`_dots4`, :func:`_axpy8`: each entry of g or p is loaded once for
+  eight products, in the order of single sweeps, so the numbers are the same);
 - the force loop runs over ``PAIR_CHUNKS`` fixed chunks of the pair list in parallel numba threads
-  (:func:`pack.forces._evaluate_chunked`), and so do the inner products of the memory pass, over fixed
-  chunks of the coordinates (:func:`_memory_pass`);
+  (:func:`pack.forces._evaluate_chunked`) and skips the contact stiffness, which L-BFGS does not use;
+- every pass over the coordinates runs over fixed chunks on numba threads: the memory pass
+  (:func:`_memory_pass`), the direction (:func:`_direction_chunked`; the same chunks, so each thread
+  reads the share of the memory that it has just read into its own core's cache), the trial positions
+  with the half-skin displacement (:func:`_trial_disp2`), and the gradient with the new pair's inner
+  products (:func:`_gradient_pair`);
 - an accepted step swaps the current and trial buffers instead of copying them.
 
 Measured on the 2-core machine, N = 4000 glass at 100 kPa, final stage: 0.69 ms per iteration
-(1.26 ms in the Python loop) with a serial memory pass; with the chunked pass, in alternating runs of
-3000 iterations from the same state, 0.61-0.67 ms against 0.65-0.82 ms at N = 4000 and 2.48-2.61 ms
-against 3.38-3.65 ms at N = 16 000 (there half of the memory fits each core's 4 MB L2 cache).
+(1.26 ms in the Python loop) with serial coordinate passes; 0.61-0.67 ms with the chunked memory pass
+(2.48-2.61 ms at N = 16 000). Iterations of the block from one creeping N = 4000 state, median of the
+per-run minima over 8 runs alternating with the previous version: 0.533 -> 0.455 ms (chunked direction,
+fused trial and gradient passes), then 0.480 -> 0.378 ms in its own comparison (four pairs per sweep,
+no stiffness); whole benchmark runs: 0.44 ms per iteration at N = 4000 and 1.79 ms at 16 000.
 
 Arithmetic: sequential IEEE order everywhere (no fastmath), and the chunks are fixed, not per thread:
 the numbers do not depend on the thread count or the CPU's vector width. They differ from the Python

@@ -52,7 +52,7 @@ __all__ = ["LawResiduals", "ElasticLaw", "emt_prefactors"]
 
 _JSON_FORMAT = "emtcal.ElasticLaw/1"
 #: smallest coordination of a mechanically stable sphere network, d + 1 = 4 in 3D (infinitely rough
-#: grains; frictionless packs jam at 2d = 6): Song, Wang & Makse 2008, Nature 453, 629. The fitted
+#: grains; frictionless packs jam at 2d = 6): Song, Wang & Makse 2008, Nature 453, 629. The
 #: value of ``ElasticLaw.fit(positive_above=...)`` that the validation pipeline uses [-].
 Z_MIN_STABLE = 4.0
 #: Points per evaluation block: small enough for the ~10 temporaries to stay in cache (8192 x 8 B = 64 kB

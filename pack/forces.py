@@ -221,7 +221,8 @@ def _evaluate_chunked(s, cell, pi, pj, shift, e_star, r_star, radii, forces, vir
     Each chunk accumulates into its own buffers (``fb`` (C, N, 3), ``cb``, ``kb``; the virial in
     registers, so no two threads write one cache line), then the chunks are summed in chunk order
     into ``forces``, ``count``, ``ksum`` and ``virial``. Returns (energy, sum f, sum k r^2, contacts)
-    like :func:`_evaluate`; equal to it up to the order of the floating-point sums."""
+    like :func:`_evaluate`; equal to it up to the order of the floating-point sums. ``stiff=False`` (the
+    L-BFGS block) skips the contact stiffness: ``ksum`` and sum k r^2 are then 0."""
     m = pi.shape[0]
     nch = fb.shape[0]
     n = s.shape[0]

@@ -101,22 +101,6 @@ def _inv3(c, out):
 
 
 @numba.njit(cache=True)
-def _gradient(forces, virial, volume, target, basis, f0, L, g):
-    """Reduced enthalpy gradient: -f / f0 per position, (V sigma_t - virial) : B_m / (L f0) per cell strain."""
-    n = forces.shape[0]
-    for a in range(n):
-        g[3 * a] = -forces[a, 0] / f0
-        g[3 * a + 1] = -forces[a, 1] / f0
-        g[3 * a + 2] = -forces[a, 2] / f0
-    for m in range(basis.shape[0]):
-        acc = 0.0
-        for a in range(3):
-            for b in range(3):
-                acc += (volume * target[a, b] - virial[a, b]) * basis[m, a, b]
-        g[3 * n + m] = acc / (L * f0)
-
-
-@numba.njit(cache=True)
 def _max_force(forces, count, min_contacts):
     """max |f_i|^2 over grains with at least ``min_contacts`` contacts (-1 if none)."""
     best = -1.0
@@ -185,39 +169,6 @@ def _gram(mem_s, mem_y, g, slots, sy, yy, a, b):
             yy[ki, kj] = _dot(mem_y[ki], mem_y[kj])
 
 
-@numba.njit(cache=True)
-def _axpy2(p, c1, x, c2, y):
-    """p -= c1 x + c2 y (an elementwise loop LLVM vectorises)."""
-    for t in range(p.shape[0]):
-        p[t] -= c1 * x[t] + c2 * y[t]
-
-
-@numba.njit(cache=True)
-def _direction(g, gamma, mem_s, mem_y, slots, cs, cy, p):
-    """p = -(gamma g + sum_i cs_i s_i + cy_i y_i); returns (g . p, max |p|).
-
-    Serial on purpose: these passes are bound by the memory traffic (2m rows of the memory), and a
-    second thread measured slower (N = 4000: 0.11 ms with 2 threads against 0.06 ms serial)."""
-    nd = g.shape[0]
-    for t in range(nd):
-        p[t] = -gamma * g[t]
-    for ii in range(slots.shape[0]):
-        k = slots[ii]
-        _axpy2(p, cs[k], mem_s[k], cy[k], mem_y[k])
-    return _dot(g, p), _absmax(p)
-
-
-@numba.njit(cache=True, parallel=True)
-def _trial(s, inv_cell, p, step, dbar, s_try):
-    """s_try = s + (step p dbar) @ inv_cell (the position part of ``pack.relax._apply``), per grain in parallel."""
-    for a in numba.prange(s.shape[0]):
-        d0 = (step * p[3 * a]) * dbar
-        d1 = (step * p[3 * a + 1]) * dbar
-        d2 = (step * p[3 * a + 2]) * dbar
-        for c in range(3):
-            s_try[a, c] = s[a, c] + (d0 * inv_cell[0, c] + d1 * inv_cell[1, c] + d2 * inv_cell[2, c])
-
-
 @numba.njit(cache=True, inline="always")
 def _dots4(mem_s, mem_y, slots, ii, v, lo, hi, part, c):
     """part[c, 2 (ii+u)] = s_k . v and part[c, 2 (ii+u) + 1] = y_k . v over t in [lo, hi), k = slots[ii+u],
@@ -249,7 +200,7 @@ def _dots4(mem_s, mem_y, slots, ii, v, lo, hi, part, c):
 @numba.njit(cache=True, inline="always")
 def _axpy8(p, mem_s, mem_y, slots, ii, cs, cy, lo, hi):
     """p[t] -= cs_k s_k[t] + cy_k y_k[t] for k = slots[ii], ..., slots[ii+3] in that order, t in [lo, hi),
-    in one sweep over p (the same operations, in the same order, as four :func:`_axpy2` sweeps)."""
+    in one sweep over p (the same operations, in the same order, as four sweeps p[t] -= cs_k s_k[t] + cy_k y_k[t])."""
     k0, k1, k2, k3 = slots[ii], slots[ii + 1], slots[ii + 2], slots[ii + 3]
     s0, s1, s2, s3 = mem_s[k0], mem_s[k1], mem_s[k2], mem_s[k3]
     y0, y1, y2, y3 = mem_y[k0], mem_y[k1], mem_y[k2], mem_y[k3]
@@ -264,8 +215,9 @@ def _axpy8(p, mem_s, mem_y, slots, ii, cs, cy, lo, hi):
 
 @numba.njit(cache=True, parallel=True)
 def _direction_chunked(g, gamma, mem_s, mem_y, slots, cs, cy, p, part):
-    """:func:`_direction` over ``part.shape[0]`` fixed coordinate chunks on numba threads: the same p to
-    the last bit (each coordinate sums its terms in the same order), with g . p summed per chunk and the
+    """p = -(gamma g + sum_i cs_i s_i + cy_i y_i), the compact-form direction, over ``part.shape[0]`` fixed
+    coordinate chunks on numba threads: the same p to the last bit as one serial sweep per pair (each
+    coordinate sums its terms in the same order), with g . p summed per chunk and the
     chunk sums added in chunk order (thread-count independent). The chunks are the coordinate chunks of
     :func:`_memory_pass`, so each thread reads the share of the memory that the memory pass just read
     into its own core's cache. ``part`` is a work array (chunks, >= 2). Returns (g . p, max |p|)."""
@@ -278,7 +230,7 @@ def _direction_chunked(g, gamma, mem_s, mem_y, slots, cs, cy, p, part):
         for t in range(lo, hi):
             p[t] = -gamma * g[t]
         ii = 0
-        while ii + 4 <= m:  # four pairs per sweep over p, subtracted in slot order as by _axpy2
+        while ii + 4 <= m:  # four pairs per sweep over p, subtracted in slot order
             _axpy8(p, mem_s, mem_y, slots, ii, cs, cy, lo, hi)
             ii += 4
         while ii < m:
@@ -310,8 +262,9 @@ def _direction_chunked(g, gamma, mem_s, mem_y, slots, cs, cy, p, part):
 
 @numba.njit(cache=True, parallel=True)
 def _trial_disp2(s, inv_cell, p, step, dbar, s_try, s_ref, cell_try, part):
-    """:func:`_trial`, and in the same pass over the grains ``pack.neighbours._max_disp2(s_try, s_ref,
-    cell_try)`` (the half-skin test's largest displacement since the list was built [m^2]), over
+    """s_try = s + (step p dbar) @ inv_cell (the position part of ``pack.relax._apply``), and in the same pass
+    over the grains ``pack.neighbours._max_disp2(s_try, s_ref, cell_try)`` (the half-skin test's largest
+    displacement since the list was built [m^2]), over
     ``part.shape[0]`` fixed grain chunks on numba threads (a maximum: independent of the thread count)."""
     n = s.shape[0]
     nch = part.shape[0]
@@ -336,8 +289,9 @@ def _trial_disp2(s, inv_cell, p, step, dbar, s_try, s_ref, cell_try, part):
 
 @numba.njit(cache=True, parallel=True)
 def _gradient_pair(forces, virial, volume, target, basis, f0, L, g_new, g, p, step, part):
-    """:func:`_gradient` into ``g_new``, and in the same pass the inner products of the candidate L-BFGS
-    pair s = step p, y = g_new - g: returns (s . y, y . y, g_new . p). Grain coordinates run over
+    """The reduced enthalpy gradient into ``g_new`` (-f / f0 per position, (V sigma_t - virial) : B_m / (L f0)
+    per cell strain, as :meth:`pack.relax._LbfgsState.grad`), and in the same pass the inner products of the
+    candidate L-BFGS pair s = step p, y = g_new - g: returns (s . y, y . y, g_new . p). Grain coordinates run over
     ``part.shape[0]`` fixed grain chunks on numba threads (chunk sums added in chunk order), the cell
     strains last, serially (thread-count independent)."""
     n = forces.shape[0]

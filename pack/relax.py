@@ -60,11 +60,11 @@ Measured (glass, 0.9–1.1 mm, seed 1, 100 kPa, force_tol 1e-8): N = 1000 direct
 51 964 iterations, 18.3 s; overshoot 1e7 -> 1e6 -> 1e5 Pa phi 0.6361, Z 6.175, 8 487 iterations, 6.8 s.
 N = 4000 direct phi 0.6394, Z 6.174, 198 510 iterations, 389 s; overshoot (method lbfgs) phi 0.6396,
 Z 6.175, 31 551 iterations, 43.8 s; N = 16 000 overshoot 49 949 iterations, 341 s (shared machine; Python
-loop). With the compiled iteration (:mod:`pack.fused`), medians over seeds 1-3 (method lbfgs):
+loop). With the compiled iteration (:mod:`pack.fused`), medians over seeds 1-6 (method lbfgs):
 N = 1000 10 065 iterations, 1.5 s; 4000 52 217, 23.5 s; 16 000 90 490, 156 s (``benchmarks/pack_relax.py``,
-seeds 1-6, time ~ N^1.68); over seeds 1-12 at N = 4000 the median is 40 400 iterations, 18.7 s (0.44 ms per
-iteration). Iteration counts of the final stage
-scatter by ~3x between seeds and with any change of rounding (the order of rearrangements is chaotic);
+time ~ N^1.68); over seeds 1-12 at N = 4000 the median is 40 400 iterations, 18.7 s (0.44 ms per
+iteration). Iteration counts scatter by up to ~8x between seeds (N = 4000: 17 095-133 930) and with any
+change of rounding (the order of rearrangements is chaotic);
 Z is stable to 0.01. The count grows about linearly with N, and what sets it is the dynamics, not the
 conditioning (all measured): during the final-stage creep > 99 % of the non-rattler grains carry a net
 force above 1e-3 of the mean contact force until the last ~10 % of the iterations (N = 4000), so no
@@ -83,8 +83,8 @@ grains move 0.019 / 0.010 / 0.005 d (rms, non-affine) over successive 5000 itera
 Relaxing with an isotropic cell first and freeing the shape afterwards costs more (N = 1000, 8 starts:
 median 14 701 iterations in all, of which 2 547-12 486 free the shape, against 10 378 with the full cell
 from the start), and a Newton step on the
-full cell from the isotropically balanced state removes the deviatoric stress (1e-2 -> 7.5e-4) only by
-opening contacts (force residual 0.25-0.76 after 7-8 steps). ``auto`` overshoots only from an unbalanced
+full cell from the isotropically balanced state removes the deviatoric stress (1.2e-2-4.4e-2 ->
+7.5e-4-4.5e-3) only by opening contacts (force residual 0.11-0.77 after 7-8 steps, 4 starts). ``auto`` overshoots only from an unbalanced
 start, so relaxed starts (load–unload steps, re-relaxation after a strain) keep their history.
 
 Convergence (both required): residual = max |net force| over non-rattler grains / mean contact force

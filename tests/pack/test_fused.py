@@ -22,6 +22,39 @@ SHORT_RUN_AGREEMENT = 1e-8
 COMPACT_VS_TWO_LOOP = 1e-10
 
 
+# ---- serial reference definitions of the block's fused passes (what each pass must equal)
+@numba.njit(cache=True)
+def _serial_direction(g, gamma, mem_s, mem_y, slots, cs, cy, p):
+    """p = -(gamma g + sum_i cs_i s_i + cy_i y_i), one sweep per stored pair; returns (g . p, max |p|)."""
+    for t in range(g.shape[0]):
+        p[t] = -gamma * g[t]
+    for ii in range(slots.shape[0]):
+        k = slots[ii]
+        for t in range(g.shape[0]):
+            p[t] -= cs[k] * mem_s[k, t] + cy[k] * mem_y[k, t]
+    acc = 0.0
+    for t in range(g.shape[0]):
+        acc += g[t] * p[t]
+    return acc, np.abs(p).max()
+
+
+@numba.njit(cache=True)
+def _serial_trial(s, inv_cell, p, step, dbar, s_try):
+    """s_try = s + (step p dbar) @ inv_cell, grain by grain."""
+    for a in range(s.shape[0]):
+        d0 = (step * p[3 * a]) * dbar
+        d1 = (step * p[3 * a + 1]) * dbar
+        d2 = (step * p[3 * a + 2]) * dbar
+        for c in range(3):
+            s_try[a, c] = s[a, c] + (d0 * inv_cell[0, c] + d1 * inv_cell[1, c] + d2 * inv_cell[2, c])
+
+
+def _reference_gradient(forces, virial, volume, target, basis, f0, L):
+    """Reduced enthalpy gradient: -f / f0 per position, (V sigma_t - virial) : B_m / (L f0) per cell strain."""
+    cell = np.einsum("ab,mab->m", volume * target - virial, basis) / (L * f0)
+    return np.concatenate([-forces.ravel() / f0, cell])
+
+
 @pytest.fixture(scope="module")
 def system():
     p = pack.random_pack(n=N, seed=SEED)
@@ -103,7 +136,7 @@ def test_compact_form_equals_two_loop_recursion():
     cs, cy = np.zeros(m), np.zeros(m)
     gamma = fused._compact_coefficients(sy, yy, av, bv, slots, cs, cy, np.zeros(m), np.zeros(m), np.zeros(m))
     p = np.empty(nd)
-    slope, biggest = fused._direction(g, gamma, mem_s, mem_y, slots, cs, cy, p)
+    slope, biggest = fused._direction_chunked(g, gamma, mem_s, mem_y, slots, cs, cy, p, np.empty((PAIR_CHUNKS, 2)))
     hg = relax._two_loop(g, mem_s, mem_y, rho, count, head, gamma)
     np.testing.assert_allclose(-p, hg, rtol=0, atol=COMPACT_VS_TWO_LOOP * np.abs(hg).max())
     assert slope == pytest.approx(float(g @ p)) and biggest == pytest.approx(np.abs(p).max())
@@ -118,7 +151,7 @@ def test_chunked_direction_equals_the_serial_pass():
     g, cs, cy = rng.standard_normal(nd), rng.standard_normal(m), rng.standard_normal(m)
     slots = fused._chrono(4, m, m)
     p_ref, p = np.empty(nd), np.empty(nd)
-    slope_ref, big_ref = fused._direction(g, 0.7, mem_s, mem_y, slots, cs, cy, p_ref)
+    slope_ref, big_ref = _serial_direction(g, 0.7, mem_s, mem_y, slots, cs, cy, p_ref)
     slope, big = fused._direction_chunked(g, 0.7, mem_s, mem_y, slots, cs, cy, p, np.empty((PAIR_CHUNKS, 2)))
     assert np.array_equal(p, p_ref) and big == big_ref
     assert slope == pytest.approx(slope_ref, rel=ROUND_OFF)
@@ -131,7 +164,7 @@ def test_fused_trial_pass_equals_trial_and_half_skin_displacement(system):
     p = rng.standard_normal(3 * n + 6)
     cell_try = system.cell * (1.0 + 1e-3)
     ref, s_try = np.empty_like(system.s), np.empty_like(system.s)
-    fused._trial(system.s, system.inv_cell, p, 0.3, 1e-3, ref)
+    _serial_trial(system.s, system.inv_cell, p, 0.3, 1e-3, ref)
     u2 = fused._trial_disp2(system.s, system.inv_cell, p, 0.3, 1e-3, s_try, system.nl.s_ref, cell_try,
                             np.empty((PAIR_CHUNKS, 2)))
     assert np.array_equal(s_try, ref) and u2 == _max_disp2(ref, system.nl.s_ref, cell_try)
@@ -142,11 +175,14 @@ def test_fused_gradient_pass_equals_gradient_and_pair_products(system):
     ev = system.evaluate()
     nd = 3 * len(system.radii) + system.basis.shape[0]
     g, p = rng.standard_normal(nd), rng.standard_normal(nd)
-    ref, g_new = np.empty(nd), np.empty(nd)
+    g_new = np.empty(nd)
     args = (ev.forces, ev.virial, system.volume, system.target, system.basis, 1e-2, 3.0)
-    fused._gradient(*args, ref)
+    ref = _reference_gradient(*args)
     spy, ypy, gnp = fused._gradient_pair(*args, g_new, g, p, 0.4, np.empty((PAIR_CHUNKS, 3)))
-    assert np.array_equal(g_new, ref)
+    npos = 3 * len(system.radii)
+    np.testing.assert_array_equal(g_new[:npos], ref[:npos])  # -f / f0: the same division
+    # cell strains: the 9 terms of (V sigma_t - virial) : B_m summed by einsum in another order
+    np.testing.assert_allclose(g_new[npos:], ref[npos:], rtol=ROUND_OFF, atol=ROUND_OFF * np.abs(ref[npos:]).max())
     y = ref - g
     assert spy == pytest.approx(float(0.4 * p @ y), rel=ROUND_OFF)
     assert ypy == pytest.approx(float(y @ y), rel=ROUND_OFF) and gnp == pytest.approx(float(ref @ p), rel=ROUND_OFF)

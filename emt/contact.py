@@ -37,6 +37,8 @@ __all__ = [
     "contact_radius",
     "hertz_force",
     "hertz_energy",
+    "hertz_force_prefactor",
+    "hertz_energy_prefactor",
     "hertz_stiffness",
     "mindlin_stiffness",
 ]
@@ -106,7 +108,19 @@ def hertz_force(overlap, eff_young, eff_radius):
     2.108185e-01
     """
     delta = np.maximum(overlap, 0.0)
-    return (4.0 / 3.0) * eff_young * np.sqrt(eff_radius) * delta * np.sqrt(delta)
+    return hertz_force_prefactor(eff_young, eff_radius) * delta * np.sqrt(delta)
+
+
+def hertz_force_prefactor(eff_young, eff_radius):
+    """The pair constant of the Hertz force, 4/3 E* sqrt(R*) [N m^-3/2]: F = prefactor * delta^(3/2).
+
+    :func:`hertz_force` is this times delta sqrt(delta), in this order, so a caller that stores the
+    prefactor per pair (``pack.neighbours``) gets the same force to the last bit. Johnson (1985), eq. 4.23.
+
+    >>> print(f"{hertz_force_prefactor(1.0e10, 0.25e-3):.6e}")   # 4/3 * 1e10 * sqrt(2.5e-4)
+    2.108185e+08
+    """
+    return (4.0 / 3.0) * eff_young * np.sqrt(eff_radius)
 
 
 def hertz_energy(overlap, eff_young, eff_radius):
@@ -116,7 +130,17 @@ def hertz_energy(overlap, eff_young, eff_radius):
     8.432740e-08
     """
     delta = np.maximum(overlap, 0.0)
-    return (8.0 / 15.0) * eff_young * np.sqrt(eff_radius) * delta * delta * np.sqrt(delta)
+    return hertz_energy_prefactor(eff_young, eff_radius) * delta * delta * np.sqrt(delta)
+
+
+def hertz_energy_prefactor(eff_young, eff_radius):
+    """The pair constant of the Hertz energy, 8/15 E* sqrt(R*) [J m^-5/2]: U = prefactor * delta^(5/2)
+    (:func:`hertz_energy` multiplies it by delta delta sqrt(delta), in this order).
+
+    >>> print(f"{hertz_energy_prefactor(1.0e10, 0.25e-3):.6e}")   # 8/15 * 1e10 * sqrt(2.5e-4)
+    8.432740e+07
+    """
+    return (8.0 / 15.0) * eff_young * np.sqrt(eff_radius)
 
 
 def hertz_stiffness(overlap, eff_young, eff_radius):

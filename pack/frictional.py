@@ -92,7 +92,7 @@ PROGRESS_EVERY = 2000
 def _jit_contact_laws():
     namespace = dict(vars(contact))
     out = {}
-    for name in ("contact_radius", "hertz_force", "hertz_stiffness", "mindlin_stiffness"):
+    for name in ("contact_radius", "hertz_force_prefactor", "hertz_force", "hertz_stiffness", "mindlin_stiffness"):
         f = getattr(contact, name)
         jitted = numba.njit(cache=False)(types.FunctionType(f.__code__, namespace, name))
         namespace[name] = jitted

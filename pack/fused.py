@@ -22,7 +22,8 @@ What makes the compiled iteration cheaper than a transcription of the Python one
   four memory pairs at a time (:func:`_dots4`, :func:`_axpy8`: each entry of g or p is loaded once for
   eight products, in the order of single sweeps, so the numbers are the same);
 - the force loop runs over ``PAIR_CHUNKS`` fixed chunks of the pair list in parallel numba threads
-  (:func:`pack.forces._evaluate_chunked`) and skips the contact stiffness, which L-BFGS does not use;
+  (:func:`pack.forces._evaluate_forces_chunked`), skips the contact stiffness, which L-BFGS does not use, and
+  takes each pair's Hertz prefactors from the neighbour list (the same force and energy to the last bit);
 - every pass over the coordinates runs over fixed chunks on numba threads: the memory pass
   (:func:`_memory_pass`), the direction (:func:`_direction_chunked`; the same chunks, so each thread
   reads the share of the memory that it has just read into its own core's cache), the trial positions
@@ -49,8 +50,8 @@ terminates the child); process pools must start workers with "spawn" or "forkser
 
 State it works on (all in place): fractional coordinates ``s`` (N, 3), ``cell`` (3, 3) [m] and its
 inverse, the current evaluation (``forces`` (N, 3) [N], ``virial`` (3, 3) [N m], contacts per grain,
-stiffness sums, and ``scal`` = [energy U [J], sum f_c [N], sum k_c |d_c|^2 [N m], number of contacts,
-volume [m^3]]), the reduced gradient ``g``, and the circular L-BFGS memory (``mem_s``, ``mem_y``,
+and ``scal`` = [energy U [J], sum f_c [N], sum k_c |d_c|^2 [N m] (0 after a block iteration: no
+stiffness), number of contacts, volume [m^3]]), the reduced gradient ``g``, and the circular L-BFGS memory (``mem_s``, ``mem_y``,
 ``mem_rho``, ``ring`` = [head, count]) with its Gram data (``sy``, ``yy``, ``av``, ``bv``).
 """
 
@@ -59,7 +60,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from pack.forces import PAIR_CHUNKS, _evaluate_chunked
+from pack.forces import PAIR_CHUNKS, _evaluate_forces_chunked
 from pack.neighbours import _disp2
 
 __all__ = ["lbfgs_block", "BLOCK_BUDGET", "BLOCK_CHECK", "BLOCK_REBUILD", "BLOCK_STALLED"]
@@ -344,7 +345,7 @@ def _memory_pass(g, g_new, p, step, mem_s, mem_y, slots, h, store, a, b, sy_col,
 
     The coordinates are split into ``part.shape[0]`` fixed chunks that run on numba threads; each chunk
     sums its share in sequential order and the chunk sums are added in chunk order, so the result does
-    not depend on the thread count (like the pair chunks of :func:`pack.forces._evaluate_chunked`).
+    not depend on the thread count (like the pair chunks of :func:`pack.forces._evaluate_forces_chunked`).
     ``part`` is a work array of shape (chunks, 2 m + 4), m = len(slots). Measured at 12 006 coordinates
     (N = 4000), 20 inner products: 0.185 ms serial, 0.103 ms in 4 chunks on 2 threads."""
     nd = g.shape[0]
@@ -450,20 +451,19 @@ def _compact_coefficients(sy, yy, av, bv, slots, cs, cy, zc, vc, uc):
 
 
 @numba.njit(cache=True)
-def _commit(odd, s_out, g_out, f_out, c_out, k_out, s, g, forces, count, ksum):
+def _commit(odd, s_out, g_out, f_out, c_out, s, g, forces, count):
     """Copy the current point into the caller's arrays when it sits in the kernel's own buffers."""
     if odd:
         s_out[:] = s
         g_out[:] = g
         f_out[:] = forces
         c_out[:] = count
-        k_out[:] = ksum
 
 
 @numba.njit(cache=True)
-def lbfgs_block(s, cell, inv_cell, pi, pj, shift, e_star, r_star, radii, s_ref, inv_cell_ref, skin, reach,
+def lbfgs_block(s, cell, inv_cell, pi, pj, shift, f_pref, u_pref, radii, s_ref, inv_cell_ref, skin, reach,
                 target, p_t, basis, f0, L, dbar, cap, noise_rel, min_contacts,
-                forces, virial, count, ksum, scal, g, mem_s, mem_y, mem_rho, ring, sy, yy, av, bv, fresh,
+                forces, virial, count, scal, g, mem_s, mem_y, mem_rho, ring, sy, yy, av, bv, fresh,
                 k, kmax, history_every, force_tol, switch):
     """Run L-BFGS iterations k, k+1, ... until an event; returns (status, k).
 
@@ -482,7 +482,7 @@ def lbfgs_block(s, cell, inv_cell, pi, pj, shift, e_star, r_star, radii, s_ref, 
 
     Parameters (arrays are updated in place; see the module docstring for the state)
     ----------
-    pi, pj, shift, e_star, r_star : neighbour-list arrays (:class:`pack.neighbours.NeighbourList`).
+    pi, pj, shift, f_pref, u_pref : neighbour-list arrays (:class:`pack.neighbours.NeighbourList`).
     s_ref, inv_cell_ref, skin [m], reach [m] : the list's reference state (half-skin rebuild rule of
         :func:`pack.neighbours.needs_rebuild`).
     target : (3, 3) target stress [Pa]; p_t its mean [Pa]; basis : (n_cell, 3, 3) free cell strains.
@@ -492,9 +492,9 @@ def lbfgs_block(s, cell, inv_cell, pi, pj, shift, e_star, r_star, radii, s_ref, 
     force_tol, switch : return when the quick residual is <= force_tol, or <= switch with the pressure
         residual <= 10 switch (the hand-over test of the Python loop).
     """
-    # the current point lives in (s, g, forces, count, ksum) and the trial in the *_try buffers; an
+    # the current point lives in (s, g, forces, count) and the trial in the *_try buffers; an
     # accepted step swaps the two (no copies), and _commit copies into the caller's arrays on return
-    s_out, g_out, f_out, c_out, k_out = s, g, forces, count, ksum
+    s_out, g_out, f_out, c_out = s, g, forces, count
     odd = False
     n = s.shape[0]
     nd = g.shape[0]
@@ -509,11 +509,9 @@ def lbfgs_block(s, cell, inv_cell, pi, pj, shift, e_star, r_star, radii, s_ref, 
     f_try = np.empty_like(forces)
     vir_try = np.empty((3, 3))
     cnt_try = np.empty_like(count)
-    k_try = np.empty_like(ksum)
     fmat = np.empty((3, 3))
     fb = np.empty((PAIR_CHUNKS, n, 3))
     cb = np.empty((PAIR_CHUNKS, n), count.dtype)
-    kb = np.empty((PAIR_CHUNKS, n))
     sums = np.empty((PAIR_CHUNKS, 13))
     mpart = np.empty((PAIR_CHUNKS, 2 * mem + 4))
     cs = np.zeros(mem)
@@ -578,11 +576,11 @@ def lbfgs_block(s, cell, inv_cell, pi, pj, shift, e_star, r_star, radii, s_ref, 
                             + inv_cell_ref[a, 2] * cell_try[2, b]) - (1.0 if a == b else 0.0)
                     strain2 += e_ab * e_ab
             if 2.0 * np.sqrt(u2) + np.sqrt(strain2) * reach >= skin:
-                _commit(odd, s_out, g_out, f_out, c_out, k_out, s, g, forces, count, ksum)
+                _commit(odd, s_out, g_out, f_out, c_out, s, g, forces, count)
                 return BLOCK_REBUILD, k
             vol = _inv3(cell_try, inv_try)
-            energy, fsum, kr2, ncon = _evaluate_chunked(s_try, cell_try, pi, pj, shift, e_star, r_star, radii,
-                                                        f_try, vir_try, cnt_try, k_try, fb, cb, kb, sums, False)
+            energy, fsum, kr2, ncon = _evaluate_forces_chunked(s_try, cell_try, pi, pj, shift, f_pref, u_pref,
+                                                               radii, f_try, vir_try, cnt_try, fb, cb, sums)
             dh = ((energy - u_old) + p_t * (vol - v_old)) / e_scale
             if np.isfinite(dh) and dh <= ARMIJO_C1 * step * slope:
                 accepted = True
@@ -595,7 +593,7 @@ def lbfgs_block(s, cell, inv_cell, pi, pj, shift, e_star, r_star, radii, s_ref, 
                     break
             step *= 0.5
         if not accepted:
-            _commit(odd, s_out, g_out, f_out, c_out, k_out, s, g, forces, count, ksum)
+            _commit(odd, s_out, g_out, f_out, c_out, s, g, forces, count)
             return BLOCK_STALLED, k
         k += 1
         # ---- memory update (pairs with s.y > 0 only), then the new point becomes current
@@ -624,7 +622,6 @@ def lbfgs_block(s, cell, inv_cell, pi, pj, shift, e_star, r_star, radii, s_ref, 
         s, s_try = s_try, s
         forces, f_try = f_try, forces
         count, cnt_try = cnt_try, count
-        ksum, k_try = k_try, ksum
         odd = not odd
         cell[:] = cell_try
         inv_cell[:] = inv_try
@@ -636,7 +633,7 @@ def lbfgs_block(s, cell, inv_cell, pi, pj, shift, e_star, r_star, radii, s_ref, 
         scal[4] = vol
         quick, pres = _residuals(forces, count, virial, scal, target, p_t, basis, min_contacts)
         if k % history_every == 0 or quick <= force_tol or (quick <= switch and pres <= 10.0 * switch):
-            _commit(odd, s_out, g_out, f_out, c_out, k_out, s, g, forces, count, ksum)
+            _commit(odd, s_out, g_out, f_out, c_out, s, g, forces, count)
             return BLOCK_CHECK, k
-    _commit(odd, s_out, g_out, f_out, c_out, k_out, s, g, forces, count, ksum)
+    _commit(odd, s_out, g_out, f_out, c_out, s, g, forces, count)
     return BLOCK_BUDGET, k

@@ -58,6 +58,10 @@ class NeighbourList:
         Integer image shift n (stored as float) in d = (s_j - s_i + n) @ cell.
     e_star, r_star : ndarray, shape (M,)
         Contact modulus [Pa] and effective radius [m] of each pair (from ``emt.contact``).
+    f_pref, u_pref : ndarray, shape (M,)
+        Hertz force and energy prefactors of each pair, 4/3 E* sqrt(R*) [N m^-3/2] and 8/15 E* sqrt(R*)
+        [J m^-5/2] (``emt.contact.hertz_force_prefactor``, ``hertz_energy_prefactor``), for the L-BFGS
+        block's evaluation (:func:`pack.forces._accumulate_forces`).
     s_ref : ndarray, shape (N, 3)
         Fractional coordinates at build time (unwrapped, as used with ``shift``).
     cell_ref : ndarray, shape (3, 3)
@@ -75,6 +79,8 @@ class NeighbourList:
     shift: np.ndarray
     e_star: np.ndarray
     r_star: np.ndarray
+    f_pref: np.ndarray
+    u_pref: np.ndarray
     s_ref: np.ndarray
     cell_ref: np.ndarray
     skin: float
@@ -269,7 +275,8 @@ def build_neighbours(
     e_out, r_out = np.empty(m), np.empty(m)
     _pair_constants(out_i, out_j, np.ascontiguousarray(material, dtype=np.int64), radii, e_table, e_out, r_out)
     nl = NeighbourList(
-        i=out_i, j=out_j, shift=out_n, e_star=e_out, r_star=r_out, s_ref=s.copy(), cell_ref=cell.copy(),
+        i=out_i, j=out_j, shift=out_n, e_star=e_out, r_star=r_out, f_pref=contact.hertz_force_prefactor(e_out, r_out),
+        u_pref=contact.hertz_energy_prefactor(e_out, r_out), s_ref=s.copy(), cell_ref=cell.copy(),
         skin=float(skin), reach=reach, binned=binned,
     )
     return nl, s

@@ -1010,7 +1010,7 @@ class _LbfgsState:
         if self.buffers is None:
             ev = self._ev
             self.buffers = dict(forces=np.ascontiguousarray(ev.forces, float).copy(), virial=ev.virial.copy(),
-                                count=ev.contacts_per_grain.astype(np.int64).copy(), ksum=ev.stiffness_sum.copy(),
+                                count=ev.contacts_per_grain.astype(np.int64).copy(),
                                 scal=np.array([ev.energy, ev.force_sum, ev.cell_stiffness, ev.n_contacts,
                                                sysm.volume]))
         b = self.buffers
@@ -1018,10 +1018,10 @@ class _LbfgsState:
         s = np.ascontiguousarray(sysm.s, float).copy()
         cell = sysm.cell.copy()
         inv_cell = sysm.inv_cell.copy()
-        code, k = lbfgs_block(s, cell, inv_cell, nl.i, nl.j, nl.shift, nl.e_star, nl.r_star, sysm.radii, nl.s_ref,
+        code, k = lbfgs_block(s, cell, inv_cell, nl.i, nl.j, nl.shift, nl.f_pref, nl.u_pref, sysm.radii, nl.s_ref,
                               np.linalg.inv(nl.cell_ref), nl.skin, nl.reach, sysm.target, sysm.p_t, sysm.basis,
                               self.f0, self.L, dbar, cap, LINE_SEARCH_NOISE, RATTLER_MIN_CONTACTS,
-                              b["forces"], b["virial"], b["count"], b["ksum"], b["scal"], self.g, self.mem_s,
+                              b["forces"], b["virial"], b["count"], b["scal"], self.g, self.mem_s,
                               self.mem_y, self.mem_rho, self.ring, *self.gram, self.fresh, k, kmax, HISTORY_EVERY,
                               force_tol, switch)
         self.fresh = False

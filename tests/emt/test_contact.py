@@ -94,3 +94,14 @@ def test_contact_laws_broadcast_over_pairs():
     delta = np.linspace(0.0, 1e-6, 7)
     assert c.hertz_force(delta, e, r).shape == (7,)
     assert c.mindlin_stiffness(delta, np.full(7, g), r).shape == (7,)
+
+
+@pytest.mark.parametrize("overlap", [1e-8, 1e-6, 5e-6])
+def test_hertz_laws_are_their_prefactors_times_the_overlap_powers(overlap):
+    """F = (4/3 E* sqrt R*) delta^(3/2) and U = (8/15 E* sqrt R*) delta^(5/2), evaluated in the order the
+    pack's per-pair prefactors use, so the two agree to the last bit."""
+    e, _, r = _pair()
+    assert c.hertz_force(overlap, e, r) == c.hertz_force_prefactor(e, r) * overlap * np.sqrt(overlap)
+    assert c.hertz_energy(overlap, e, r) == c.hertz_energy_prefactor(e, r) * overlap * overlap * np.sqrt(overlap)
+    assert c.hertz_force_prefactor(e, r) == pytest.approx(4.0 / 3.0 * e * np.sqrt(r), rel=ROUNDOFF_RTOL)
+    assert c.hertz_energy_prefactor(e, r) == pytest.approx(0.4 * c.hertz_force_prefactor(e, r), rel=ROUNDOFF_RTOL)

@@ -8,7 +8,7 @@ import emt
 import pack
 import pack.fused as fused
 import pack.relax as relax
-from pack.forces import PAIR_CHUNKS, _evaluate, _evaluate_chunked
+from pack.forces import PAIR_CHUNKS, _accumulate, _evaluate_forces_chunked
 
 SEED = 5
 N = 64  # CI budget; the benchmark runs 1000-16000
@@ -62,37 +62,56 @@ def system():
     return relax._System(r.state, (emt.GLASS,), np.eye(3) * 1e5, "full", relax.SKIN_FRACTION * 1e-3)
 
 
-def test_chunked_evaluation_equals_serial(system):
+def _block_evaluation(system):
     nl, n = system.nl, len(system.radii)
+    f, v, c = np.zeros((n, 3)), np.zeros((3, 3)), np.zeros(n, np.int64)
+    fb, cb = np.empty((PAIR_CHUNKS, n, 3)), np.empty((PAIR_CHUNKS, n), np.int64)
+    sums = _evaluate_forces_chunked(system.s, system.cell, nl.i, nl.j, nl.shift, nl.f_pref, nl.u_pref, system.radii,
+                                    f, v, c, fb, cb, np.empty((PAIR_CHUNKS, 13)))
+    return f, v, c, sums
+
+
+def test_block_evaluation_equals_the_full_one_to_round_off(system):
     ref = system.evaluate()
-    f, v, c, k = np.zeros((n, 3)), np.zeros((3, 3)), np.zeros(n, np.int64), np.zeros(n)
-    fb, cb, kb = np.empty((PAIR_CHUNKS, n, 3)), np.empty((PAIR_CHUNKS, n), np.int64), np.empty((PAIR_CHUNKS, n))
-    e, fs, kr2, nc = _evaluate_chunked(system.s, system.cell, nl.i, nl.j, nl.shift, nl.e_star, nl.r_star, system.radii,
-                                       f, v, c, k, fb, cb, kb, np.empty((PAIR_CHUNKS, 13)))
+    f, v, c, (e, fs, kr2, nc) = _block_evaluation(system)
     assert nc == ref.n_contacts and np.array_equal(c, ref.contacts_per_grain)
     scale = np.abs(ref.forces).max()
     np.testing.assert_allclose(f, ref.forces, rtol=0, atol=ROUND_OFF * scale)
     np.testing.assert_allclose(v, ref.virial, rtol=ROUND_OFF, atol=ROUND_OFF * np.abs(ref.virial).max())
     assert e == pytest.approx(ref.energy, rel=ROUND_OFF) and fs == pytest.approx(ref.force_sum, rel=ROUND_OFF)
-    assert kr2 == pytest.approx(ref.cell_stiffness, rel=ROUND_OFF)
-    np.testing.assert_allclose(k, ref.stiffness_sum, rtol=ROUND_OFF)
+    assert kr2 == 0  # no stiffness in the block
 
 
-def test_block_evaluation_without_stiffness_has_the_same_forces(system):
-    """The L-BFGS block evaluates without the contact stiffness: forces, energy, virial and contacts are
-    those of the full evaluation bit for bit (the same operations), the stiffness sums stay zero."""
+def test_block_evaluation_is_the_full_pair_loop_chunk_by_chunk_bit_for_bit(system):
+    """The block's pair loop (prefactors from the list, no stiffness) does the full loop's operations in
+    the same order: run the full loop (:func:`pack.forces._accumulate`, the emt contact law) over the same
+    fixed chunks and sum them in chunk order, and every force, count, virial entry and sum is equal."""
     nl, n = system.nl, len(system.radii)
-    out = []
-    for stiff in (True, False):
-        f, v, c, k = np.zeros((n, 3)), np.zeros((3, 3)), np.zeros(n, np.int64), np.zeros(n)
-        fb, cb, kb = np.empty((PAIR_CHUNKS, n, 3)), np.empty((PAIR_CHUNKS, n), np.int64), np.empty((PAIR_CHUNKS, n))
-        sums = _evaluate_chunked(system.s, system.cell, nl.i, nl.j, nl.shift, nl.e_star, nl.r_star, system.radii,
-                                 f, v, c, k, fb, cb, kb, np.empty((PAIR_CHUNKS, 13)), stiff)
-        out.append((f, v, c, k, sums))
-    (f1, v1, c1, k1, s1), (f2, v2, c2, k2, s2) = out
-    assert np.array_equal(f1, f2) and np.array_equal(v1, v2) and np.array_equal(c1, c2)
-    assert s1[0] == s2[0] and s1[1] == s2[1] and s1[3] == s2[3]
-    assert np.all(k2 == 0) and s2[2] == 0 and np.all(k1 >= 0) and k1.max() > 0
+    m = nl.count
+    f_ref, c_ref, tot = np.zeros((n, 3)), np.zeros(n, np.int64), np.zeros(13)
+    parts = []
+    for ch in range(PAIR_CHUNKS):
+        fc, cc, kc, out = np.zeros((n, 3)), np.zeros(n, np.int64), np.zeros(n), np.empty(13)
+        _accumulate(system.s, system.cell, nl.i, nl.j, nl.shift, nl.e_star, nl.r_star, system.radii,
+                    m * ch // PAIR_CHUNKS, m * (ch + 1) // PAIR_CHUNKS, fc, cc, kc, out)
+        parts.append((fc, cc, out))
+    f_ref[:], c_ref[:], tot[:] = parts[0][0], parts[0][1], parts[0][2]
+    for fc, cc, out in parts[1:]:
+        f_ref += fc
+        c_ref += cc
+        tot += out
+    f, v, c, (e, fs, kr2, nc) = _block_evaluation(system)
+    assert np.array_equal(f, f_ref) and np.array_equal(c, c_ref)
+    assert np.array_equal(v.ravel(), tot[4:13])
+    assert e == tot[0] and fs == tot[1] and nc == int(tot[3])
+
+
+def test_list_prefactors_are_the_emt_contact_law(system):
+    nl = system.nl
+    delta = 1e-6
+    np.testing.assert_array_equal(nl.f_pref * delta * np.sqrt(delta), emt.contact.hertz_force(delta, nl.e_star, nl.r_star))
+    np.testing.assert_array_equal(nl.u_pref * delta * delta * np.sqrt(delta),
+                                  emt.contact.hertz_energy(delta, nl.e_star, nl.r_star))
 
 
 def test_virial_of_central_forces_is_symmetric(system):

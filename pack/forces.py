@@ -44,7 +44,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from emt import contact
-from pack.neighbours import NeighbourList
+from pack.neighbours import PAIR_CHUNKS, NeighbourList
 
 __all__ = [
     "ForceEval",
@@ -269,38 +269,53 @@ def _accumulate_forces(s, cell, pi, pj, shift, f_pref, u_pref, radii, lo, hi, fo
     _store_sums(out, energy, fsum, 0.0, ncon, v00, v01, v02, v11, v12, v22)
 
 
-#: pair-list chunks of :func:`_evaluate_forces_chunked` (fixed, so the summation order, and the result to the last
-#: bit, does not depend on how many threads run them)
-PAIR_CHUNKS = 4
 
 
 @numba.njit(cache=True, parallel=True)
-def _evaluate_forces_chunked(s, cell, pi, pj, shift, f_pref, u_pref, radii, forces, virial, count, fb, cb, sums):
-    """The L-BFGS block's evaluation: :func:`_accumulate_forces` over ``fb.shape[0]`` fixed pair chunks
-    in parallel (numba ``prange``).
+def _evaluate_forces_chunked(s, cell, pi, pj, shift, f_pref, u_pref, radii, chunk_range, forces, virial, count, fb,
+                             cb, sums):
+    """The L-BFGS block's evaluation: :func:`_accumulate_forces` over the ``fb.shape[0]`` (=
+    ``PAIR_CHUNKS``) fixed pair chunks in parallel (numba ``prange``).
 
     Each chunk accumulates into its own buffers (``fb`` (C, N, 3), ``cb``; the virial in registers, so no
     two threads write one cache line), then the chunks are summed in chunk order into ``forces``,
-    ``count`` and ``virial``. Returns (energy, sum f, 0, contacts); equal to :func:`_evaluate` up to the
-    order of the floating-point sums. No contact stiffness (L-BFGS does not use it)."""
+    ``count`` and ``virial``. A chunk's pairs touch only the grains ``chunk_range[c]``
+    (``NeighbourList.chunk_range``; a window of about N / C grains plus the neighbours' index spread in
+    the spatially sorted order), so only that part of its buffers is cleared and summed: the other
+    entries would add exact zeros (the sums start from +0.0 and a sum of +0.0 and any number is that
+    number), so the result is that of summing every buffer entry bit for bit. Returns (energy, sum f, 0,
+    contacts); equal to :func:`_evaluate` up to the order of the floating-point sums. No contact stiffness
+    (L-BFGS does not use it)."""
     m = pi.shape[0]
     nch = fb.shape[0]
     n = s.shape[0]
     for ch in numba.prange(nch):
-        fb[ch] = 0.0
-        cb[ch] = 0
+        for a in range(chunk_range[ch, 0], chunk_range[ch, 1] + 1):
+            fb[ch, a, 0] = 0.0
+            fb[ch, a, 1] = 0.0
+            fb[ch, a, 2] = 0.0
+            cb[ch, a] = 0
         _accumulate_forces(s, cell, pi, pj, shift, f_pref, u_pref, radii, m * ch // nch, m * (ch + 1) // nch,
                            fb[ch], cb[ch], sums[ch])
     for a in numba.prange(n):
-        f0 = fb[0, a, 0]
-        f1 = fb[0, a, 1]
-        f2 = fb[0, a, 2]
-        c0 = cb[0, a]
-        for ch in range(1, nch):
-            f0 += fb[ch, a, 0]
-            f1 += fb[ch, a, 1]
-            f2 += fb[ch, a, 2]
-            c0 += cb[ch, a]
+        f0 = 0.0
+        f1 = 0.0
+        f2 = 0.0
+        c0 = 0
+        first = True
+        for ch in range(nch):
+            if chunk_range[ch, 0] <= a <= chunk_range[ch, 1]:
+                if first:
+                    f0 = fb[ch, a, 0]
+                    f1 = fb[ch, a, 1]
+                    f2 = fb[ch, a, 2]
+                    c0 = cb[ch, a]
+                    first = False
+                else:
+                    f0 += fb[ch, a, 0]
+                    f1 += fb[ch, a, 1]
+                    f2 += fb[ch, a, 2]
+                    c0 += cb[ch, a]
         forces[a, 0] = f0
         forces[a, 1] = f1
         forces[a, 2] = f2

@@ -157,17 +157,36 @@ def _absmax(a):
     return best
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, parallel=True)
 def _gram(mem_s, mem_y, g, slots, sy, yy, a, b):
-    """From scratch over the stored slots: sy[i, j] = s_i . y_j, yy[i, j] = y_i . y_j, a = S^T g, b = Y^T g."""
-    for ii in range(slots.shape[0]):
+    """From scratch over the stored slots: sy[i, j] = s_i . y_j, yy[i, j] = y_i . y_j, a = S^T g, b = Y^T g.
+
+    Every inner product is one sequential sum over all coordinates (the order of :func:`_dot`); the m + 1
+    right-hand vectors (each y_j, then g) run in parallel, each swept once per four stored pairs
+    (:func:`_dots4`), so the numbers are those of 2 m (m + 1) separate :func:`_dot` calls, whatever the
+    thread count. Runs after every Python iteration (neighbour-list rebuild). Measured, 10 pairs, 2 threads:
+    12 006 coordinates (N = 4000) 1.71 -> 0.68 ms, 48 006 (N = 16 000) 7.92 -> 2.06 ms (serial -> this)."""
+    m = slots.shape[0]
+    nd = g.shape[0]
+    part = np.empty((m + 1, 2 * m))
+    for jj in numba.prange(m + 1):
+        v = g if jj == m else mem_y[slots[jj]]
+        ii = 0
+        while ii + 4 <= m:
+            _dots4(mem_s, mem_y, slots, ii, v, 0, nd, part, jj)
+            ii += 4
+        while ii < m:
+            part[jj, 2 * ii] = _dot(mem_s[slots[ii]], v)
+            part[jj, 2 * ii + 1] = _dot(mem_y[slots[ii]], v)
+            ii += 1
+    for ii in range(m):
         ki = slots[ii]
-        a[ki] = _dot(mem_s[ki], g)
-        b[ki] = _dot(mem_y[ki], g)
-        for jj in range(slots.shape[0]):
+        a[ki] = part[m, 2 * ii]
+        b[ki] = part[m, 2 * ii + 1]
+        for jj in range(m):
             kj = slots[jj]
-            sy[ki, kj] = _dot(mem_s[ki], mem_y[kj])
-            yy[ki, kj] = _dot(mem_y[ki], mem_y[kj])
+            sy[ki, kj] = part[jj, 2 * ii]
+            yy[ki, kj] = part[jj, 2 * ii + 1]
 
 
 @numba.njit(cache=True, inline="always")
@@ -461,7 +480,7 @@ def _commit(odd, s_out, g_out, f_out, c_out, s, g, forces, count):
 
 
 @numba.njit(cache=True)
-def lbfgs_block(s, cell, inv_cell, pi, pj, shift, f_pref, u_pref, radii, s_ref, inv_cell_ref, skin, reach,
+def lbfgs_block(s, cell, inv_cell, pi, pj, shift, f_pref, u_pref, chunk_range, radii, s_ref, inv_cell_ref, skin, reach,
                 target, p_t, basis, f0, L, dbar, cap, noise_rel, min_contacts,
                 forces, virial, count, scal, g, mem_s, mem_y, mem_rho, ring, sy, yy, av, bv, fresh,
                 k, kmax, history_every, force_tol, switch):
@@ -482,7 +501,7 @@ def lbfgs_block(s, cell, inv_cell, pi, pj, shift, f_pref, u_pref, radii, s_ref, 
 
     Parameters (arrays are updated in place; see the module docstring for the state)
     ----------
-    pi, pj, shift, f_pref, u_pref : neighbour-list arrays (:class:`pack.neighbours.NeighbourList`).
+    pi, pj, shift, f_pref, u_pref, chunk_range : neighbour-list arrays (:class:`pack.neighbours.NeighbourList`).
     s_ref, inv_cell_ref, skin [m], reach [m] : the list's reference state (half-skin rebuild rule of
         :func:`pack.neighbours.needs_rebuild`).
     target : (3, 3) target stress [Pa]; p_t its mean [Pa]; basis : (n_cell, 3, 3) free cell strains.
@@ -580,7 +599,8 @@ def lbfgs_block(s, cell, inv_cell, pi, pj, shift, f_pref, u_pref, radii, s_ref, 
                 return BLOCK_REBUILD, k
             vol = _inv3(cell_try, inv_try)
             energy, fsum, kr2, ncon = _evaluate_forces_chunked(s_try, cell_try, pi, pj, shift, f_pref, u_pref,
-                                                               radii, f_try, vir_try, cnt_try, fb, cb, sums)
+                                                               radii, chunk_range, f_try, vir_try, cnt_try, fb, cb,
+                                                               sums)
             dh = ((energy - u_old) + p_t * (vol - v_old)) / e_scale
             if np.isfinite(dh) and dh <= ARMIJO_C1 * step * slope:
                 accepted = True

@@ -23,9 +23,12 @@ import numpy as np
 
 from emt import contact
 
-__all__ = ["NeighbourList", "build_neighbours", "needs_rebuild", "perpendicular_widths", "material_tables"]
+__all__ = ["NeighbourList", "PAIR_CHUNKS", "build_neighbours", "chunk_ranges", "needs_rebuild", "perpendicular_widths",
+           "material_tables"]
 
 _eff_radius = numba.njit(cache=True)(contact.effective_radius)
+_force_prefactor = numba.njit(cache=True)(contact.hertz_force_prefactor)
+_energy_prefactor = numba.njit(cache=True)(contact.hertz_energy_prefactor)
 
 
 def perpendicular_widths(cell: np.ndarray) -> np.ndarray:
@@ -46,6 +49,25 @@ def material_tables(grains) -> tuple[np.ndarray, np.ndarray]:
     return np.ascontiguousarray(e_star, dtype=float), np.ascontiguousarray(g_star, dtype=float)
 
 
+#: fixed chunks of the pair list for the parallel force loop (:func:`pack.forces._evaluate_forces_chunked`):
+#: fixed, so the summation order, and the result to the last bit, does not depend on the thread count
+PAIR_CHUNKS = 4
+
+
+def chunk_ranges(i: np.ndarray, j: np.ndarray, chunks: int = PAIR_CHUNKS) -> np.ndarray:
+    """(chunks, 2) smallest and largest grain index among pairs m*c//chunks .. m*(c+1)//chunks - 1 of the
+    pair list (i, j); (0, -1) for an empty chunk."""
+    m = i.shape[0]
+    out = np.empty((chunks, 2), np.int64)
+    for c in range(chunks):
+        lo, hi = m * c // chunks, m * (c + 1) // chunks
+        if hi > lo:
+            out[c] = min(int(i[lo:hi].min()), int(j[lo:hi].min())), max(int(i[lo:hi].max()), int(j[lo:hi].max()))
+        else:
+            out[c] = 0, -1
+    return out
+
+
 @dataclass(frozen=True)
 class NeighbourList:
     """Candidate contact pairs valid until a grain moves more than half the skin.
@@ -58,6 +80,10 @@ class NeighbourList:
         Integer image shift n (stored as float) in d = (s_j - s_i + n) @ cell.
     e_star, r_star : ndarray, shape (M,)
         Contact modulus [Pa] and effective radius [m] of each pair (from ``emt.contact``).
+    chunk_range : ndarray of int64, shape (PAIR_CHUNKS, 2)
+        Smallest and largest grain index among the pairs of each of the ``PAIR_CHUNKS`` fixed chunks
+        of the list (pairs m*c//C .. m*(c+1)//C - 1); (0, -1) for an empty chunk. The chunked evaluation
+        clears and sums only these index ranges of its per-chunk buffers (:mod:`pack.forces`).
     f_pref, u_pref : ndarray, shape (M,)
         Hertz force and energy prefactors of each pair, 4/3 E* sqrt(R*) [N m^-3/2] and 8/15 E* sqrt(R*)
         [J m^-5/2] (``emt.contact.hertz_force_prefactor``, ``hertz_energy_prefactor``), for the L-BFGS
@@ -81,6 +107,7 @@ class NeighbourList:
     r_star: np.ndarray
     f_pref: np.ndarray
     u_pref: np.ndarray
+    chunk_range: np.ndarray
     s_ref: np.ndarray
     cell_ref: np.ndarray
     skin: float
@@ -115,28 +142,37 @@ def _put_pair(out_i, out_j, out_n, q, a, b, n0, n1, n2):
 
 
 @numba.njit(cache=True)
-def _bin_lists(s, nb):
-    """Bin of every grain and the bins' linked lists (head per bin, next per grain); s wrapped into [0, 1)."""
+def _bin_sort(s, nb):
+    """Bin of every grain and the grains sorted by bin: bin q holds members[start[q]:start[q + 1]], in
+    descending grain order (the order of a head-inserted linked list, which an earlier version used, so
+    the pair list is the same entry for entry); s wrapped into [0, 1)."""
     n = s.shape[0]
-    head = -np.ones(nb[0] * nb[1] * nb[2], np.int64)
-    nxt = -np.ones(n, np.int64)
+    nbins = nb[0] * nb[1] * nb[2]
     bx = np.empty((n, 3), np.int64)
+    idx = np.empty(n, np.int64)
+    start = np.zeros(nbins + 1, np.int64)
     for a in range(n):
         for k in range(3):
             c = int(s[a, k] * nb[k])
             if c >= nb[k]:
                 c = nb[k] - 1
             bx[a, k] = c
-        idx = (bx[a, 0] * nb[1] + bx[a, 1]) * nb[2] + bx[a, 2]
-        nxt[a] = head[idx]
-        head[idx] = a
-    return head, nxt, bx
+        idx[a] = (bx[a, 0] * nb[1] + bx[a, 1]) * nb[2] + bx[a, 2]
+        start[idx[a] + 1] += 1
+    for q in range(nbins):
+        start[q + 1] += start[q]
+    fill = start[:-1].copy()
+    members = np.empty(n, np.int64)
+    for a in range(n - 1, -1, -1):
+        members[fill[idx[a]]] = a
+        fill[idx[a]] += 1
+    return start, members, bx
 
 
 @numba.njit(cache=True)
-def _grain_pairs(s, cell, radii, skin, nb, head, nxt, bx, a, fill, start, out_i, out_j, out_n):
-    """Pairs (a, b > a) of grain a from the 27 bins around it, written from ``start`` when ``fill``;
-    returns their number."""
+def _grain_pairs(s, cell, radii, skin, nb, start, members, bx, a, fill, first, out_i, out_j, out_n):
+    """Pairs (a, b > a) of grain a from the 27 bins around it, written from ``first`` when ``fill``;
+    returns their number. A bin's members come in descending order, so its scan stops at b <= a."""
     count = 0
     for o0 in range(-1, 2):
         c0 = (bx[a, 0] + o0) % nb[0]
@@ -144,49 +180,53 @@ def _grain_pairs(s, cell, radii, skin, nb, head, nxt, bx, a, fill, start, out_i,
             c1 = (bx[a, 1] + o1) % nb[1]
             for o2 in range(-1, 2):
                 c2 = (bx[a, 2] + o2) % nb[2]
-                b = head[(c0 * nb[1] + c1) * nb[2] + c2]
-                while b >= 0:
-                    if b > a:
-                        n0 = -np.round(s[b, 0] - s[a, 0])
-                        n1 = -np.round(s[b, 1] - s[a, 1])
-                        n2 = -np.round(s[b, 2] - s[a, 2])
-                        if _pair_ok(s, cell, radii, skin, a, b, n0, n1, n2):
-                            if fill:
-                                _put_pair(out_i, out_j, out_n, start + count, a, b, n0, n1, n2)
-                            count += 1
-                    b = nxt[b]
+                q = (c0 * nb[1] + c1) * nb[2] + c2
+                for t in range(start[q], start[q + 1]):
+                    b = members[t]
+                    if b <= a:
+                        break
+                    n0 = -np.round(s[b, 0] - s[a, 0])
+                    n1 = -np.round(s[b, 1] - s[a, 1])
+                    n2 = -np.round(s[b, 2] - s[a, 2])
+                    if _pair_ok(s, cell, radii, skin, a, b, n0, n1, n2):
+                        if fill:
+                            _put_pair(out_i, out_j, out_n, first + count, a, b, n0, n1, n2)
+                        count += 1
     return count
 
 
 @numba.njit(cache=True, parallel=True)
-def _binned_counts(s, cell, radii, skin, nb, head, nxt, bx, counts):
+def _binned_counts(s, cell, radii, skin, nb, start, members, bx, counts):
     dummy_i = np.zeros(0, np.int64)
     dummy_n = np.zeros((0, 3))
     for a in numba.prange(s.shape[0]):
-        counts[a] = _grain_pairs(s, cell, radii, skin, nb, head, nxt, bx, a, False, 0, dummy_i, dummy_i, dummy_n)
+        counts[a] = _grain_pairs(s, cell, radii, skin, nb, start, members, bx, a, False, 0, dummy_i, dummy_i,
+                                 dummy_n)
 
 
 @numba.njit(cache=True, parallel=True)
-def _binned_fill(s, cell, radii, skin, nb, head, nxt, bx, offsets, out_i, out_j, out_n):
+def _binned_fill(s, cell, radii, skin, nb, start, members, bx, offsets, out_i, out_j, out_n):
     for a in numba.prange(s.shape[0]):
-        _grain_pairs(s, cell, radii, skin, nb, head, nxt, bx, a, True, offsets[a], out_i, out_j, out_n)
+        _grain_pairs(s, cell, radii, skin, nb, start, members, bx, a, True, offsets[a], out_i, out_j, out_n)
 
 
 def _binned_pairs(s, cell, radii, skin, nb):
     """Cell-list pair search; s must be wrapped into [0, 1). Pairs come grouped by their first grain in
-    grain order (within a grain: by bin, then by the bin's list), whatever the thread count: each grain's
-    pairs are counted in parallel, placed by a prefix sum, then written in parallel (the same list as the
-    serial two-pass search, entry for entry). Measured per list build (:func:`build_neighbours`, 2 numba
-    threads, 100 kPa glass packs): N = 4000, 20 991 pairs, 8.3 ms serial, 5.1 ms now; N = 16 000,
-    83 417 pairs, 31.7 ms and 20.8 ms."""
-    head, nxt, bx = _bin_lists(s, nb)
+    grain order (within a grain: by bin, then by descending partner index), whatever the thread count:
+    each grain's pairs are counted in parallel, placed by a prefix sum, then written in parallel (the
+    same list as the serial two-pass search, entry for entry). Measured per list build
+    (:func:`build_neighbours`, 2 numba threads, 100 kPa glass packs): N = 4000, 20 991 pairs, 8.3 ms
+    serial, 5.1 ms in parallel with linked-list bins; N = 16 000 (72 000 pairs) 22.7 -> 15.1-18.5 ms (noisy machine) with
+    the bins as sorted arrays scanned only down to the grain itself (and the shift and pair constants
+    in one compiled pass)."""
+    start, members, bx = _bin_sort(s, nb)
     counts = np.empty(s.shape[0], np.int64)
-    _binned_counts(s, cell, radii, skin, nb, head, nxt, bx, counts)
+    _binned_counts(s, cell, radii, skin, nb, start, members, bx, counts)
     offsets = np.zeros(s.shape[0], np.int64)
     np.cumsum(counts[:-1], out=offsets[1:])
     m = int(counts.sum())
     out_i, out_j, out_n = np.empty(m, np.int64), np.empty(m, np.int64), np.empty((m, 3))
-    _binned_fill(s, cell, radii, skin, nb, head, nxt, bx, offsets, out_i, out_j, out_n)
+    _binned_fill(s, cell, radii, skin, nb, start, members, bx, offsets, out_i, out_j, out_n)
     return out_i, out_j, out_n
 
 
@@ -221,10 +261,20 @@ def _all_pairs(s, cell, radii, skin, span, fill, out_i, out_j, out_n):
 
 
 @numba.njit(cache=True)
-def _pair_constants(i, j, material, radii, e_table, e_out, r_out):
+def _pair_constants(i, j, k, material, radii, e_table, shift, e_out, r_out, f_out, u_out):
+    """Per pair: the image shift made relative to the caller's unwrapped coordinates (shift += k_i - k_j,
+    integers held as floats: exact), E*, R* and the Hertz force and energy prefactors (``emt.contact``)."""
     for c in range(i.shape[0]):
-        e_out[c] = e_table[material[i[c]], material[j[c]]]
-        r_out[c] = _eff_radius(radii[i[c]], radii[j[c]])
+        a = i[c]
+        b = j[c]
+        for d in range(3):
+            shift[c, d] += k[a, d] - k[b, d]
+        e = e_table[material[a], material[b]]
+        r = _eff_radius(radii[a], radii[b])
+        e_out[c] = e
+        r_out[c] = r
+        f_out[c] = _force_prefactor(e, r)
+        u_out[c] = _energy_prefactor(e, r)
 
 
 def build_neighbours(
@@ -271,12 +321,13 @@ def build_neighbours(
         out_i, out_j, out_n = np.empty(m, np.int64), np.empty(m, np.int64), np.empty((m, 3))
         _all_pairs(s_w, cell, radii, float(skin), span, True, out_i, out_j, out_n)
     # shifts relative to the caller's (unwrapped) coordinates: d = s_j - s_i + n + k_i - k_j
-    out_n += k[out_i] - k[out_j]
-    e_out, r_out = np.empty(m), np.empty(m)
-    _pair_constants(out_i, out_j, np.ascontiguousarray(material, dtype=np.int64), radii, e_table, e_out, r_out)
+    e_out, r_out, f_out, u_out = np.empty(m), np.empty(m), np.empty(m), np.empty(m)
+    _pair_constants(out_i, out_j, k, np.ascontiguousarray(material, dtype=np.int64), radii, e_table, out_n, e_out,
+                    r_out, f_out, u_out)
     nl = NeighbourList(
-        i=out_i, j=out_j, shift=out_n, e_star=e_out, r_star=r_out, f_pref=contact.hertz_force_prefactor(e_out, r_out),
-        u_pref=contact.hertz_energy_prefactor(e_out, r_out), s_ref=s.copy(), cell_ref=cell.copy(),
+        i=out_i, j=out_j, shift=out_n, e_star=e_out, r_star=r_out, f_pref=f_out,
+        u_pref=u_out, chunk_range=chunk_ranges(out_i, out_j),
+        s_ref=s.copy(), cell_ref=cell.copy(),
         skin=float(skin), reach=reach, binned=binned,
     )
     return nl, s

@@ -1018,9 +1018,9 @@ class _LbfgsState:
         s = np.ascontiguousarray(sysm.s, float).copy()
         cell = sysm.cell.copy()
         inv_cell = sysm.inv_cell.copy()
-        code, k = lbfgs_block(s, cell, inv_cell, nl.i, nl.j, nl.shift, nl.f_pref, nl.u_pref, sysm.radii, nl.s_ref,
-                              np.linalg.inv(nl.cell_ref), nl.skin, nl.reach, sysm.target, sysm.p_t, sysm.basis,
-                              self.f0, self.L, dbar, cap, LINE_SEARCH_NOISE, RATTLER_MIN_CONTACTS,
+        code, k = lbfgs_block(s, cell, inv_cell, nl.i, nl.j, nl.shift, nl.f_pref, nl.u_pref, nl.chunk_range,
+                              sysm.radii, nl.s_ref, np.linalg.inv(nl.cell_ref), nl.skin, nl.reach, sysm.target,
+                              sysm.p_t, sysm.basis, self.f0, self.L, dbar, cap, LINE_SEARCH_NOISE, RATTLER_MIN_CONTACTS,
                               b["forces"], b["virial"], b["count"], b["scal"], self.g, self.mem_s,
                               self.mem_y, self.mem_rho, self.ring, *self.gram, self.fresh, k, kmax, HISTORY_EVERY,
                               force_tol, switch)

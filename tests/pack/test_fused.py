@@ -49,6 +49,17 @@ def _serial_trial(s, inv_cell, p, step, dbar, s_try):
             s_try[a, c] = s[a, c] + (d0 * inv_cell[0, c] + d1 * inv_cell[1, c] + d2 * inv_cell[2, c])
 
 
+@numba.njit(cache=True)
+def _serial_gram(mem_s, mem_y, g, slots, sy, yy, a, b):
+    """The Gram data by one sequential inner product each."""
+    for ki in slots:
+        a[ki] = fused._dot(mem_s[ki], g)
+        b[ki] = fused._dot(mem_y[ki], g)
+        for kj in slots:
+            sy[ki, kj] = fused._dot(mem_s[ki], mem_y[kj])
+            yy[ki, kj] = fused._dot(mem_y[ki], mem_y[kj])
+
+
 def _reference_gradient(forces, virial, volume, target, basis, f0, L):
     """Reduced enthalpy gradient: -f / f0 per position, (V sigma_t - virial) : B_m / (L f0) per cell strain."""
     cell = np.einsum("ab,mab->m", volume * target - virial, basis) / (L * f0)
@@ -67,7 +78,7 @@ def _block_evaluation(system):
     f, v, c = np.zeros((n, 3)), np.zeros((3, 3)), np.zeros(n, np.int64)
     fb, cb = np.empty((PAIR_CHUNKS, n, 3)), np.empty((PAIR_CHUNKS, n), np.int64)
     sums = _evaluate_forces_chunked(system.s, system.cell, nl.i, nl.j, nl.shift, nl.f_pref, nl.u_pref, system.radii,
-                                    f, v, c, fb, cb, np.empty((PAIR_CHUNKS, 13)))
+                                    nl.chunk_range, f, v, c, fb, cb, np.empty((PAIR_CHUNKS, 13)))
     return f, v, c, sums
 
 
@@ -106,6 +117,33 @@ def test_block_evaluation_is_the_full_pair_loop_chunk_by_chunk_bit_for_bit(syste
     assert e == tot[0] and fs == tot[1] and nc == int(tot[3])
 
 
+def test_chunk_ranges_cover_every_pair_of_their_chunk(system):
+    nl = system.nl
+    m = nl.count
+    for ch in range(PAIR_CHUNKS):
+        lo, hi = m * ch // PAIR_CHUNKS, m * (ch + 1) // PAIR_CHUNKS
+        both = np.concatenate([nl.i[lo:hi], nl.j[lo:hi]])
+        assert nl.chunk_range[ch].tolist() == [both.min(), both.max()]
+
+
+def test_chunk_ranges_of_short_lists_mark_empty_chunks():
+    from pack.neighbours import chunk_ranges
+    r = chunk_ranges(np.array([3, 5]), np.array([7, 4]), chunks=4)
+    assert r.tolist() == [[0, -1], [3, 7], [0, -1], [4, 5]]
+
+
+def test_block_evaluation_ignores_stale_buffer_entries_outside_the_chunk_ranges(system):
+    """Only the chunk ranges of the per-chunk buffers are cleared: garbage elsewhere must not leak in."""
+    nl, n = system.nl, len(system.radii)
+    assert (nl.chunk_range[:, 1] - nl.chunk_range[:, 0] + 1).min() < n  # some entries lie outside a range
+    f_ref, v_ref, c_ref, s_ref = _block_evaluation(system)
+    f, v, c = np.zeros((n, 3)), np.zeros((3, 3)), np.zeros(n, np.int64)
+    fb, cb = np.full((PAIR_CHUNKS, n, 3), np.nan), np.full((PAIR_CHUNKS, n), 12345, np.int64)
+    sums = _evaluate_forces_chunked(system.s, system.cell, nl.i, nl.j, nl.shift, nl.f_pref, nl.u_pref, system.radii,
+                                    nl.chunk_range, f, v, c, fb, cb, np.empty((PAIR_CHUNKS, 13)))
+    assert np.array_equal(f, f_ref) and np.array_equal(c, c_ref) and np.array_equal(v, v_ref) and sums == s_ref
+
+
 def test_list_prefactors_are_the_emt_contact_law(system):
     nl = system.nl
     delta = 1e-6
@@ -139,6 +177,19 @@ def _random_memory(nd, m, rng):
     s = rng.standard_normal((m, nd))
     y = s @ h
     return s, y
+
+
+@pytest.mark.parametrize("count", [3, 7, relax.LBFGS_MEMORY])
+def test_parallel_gram_equals_sequential_inner_products_bit_for_bit(count):
+    rng = np.random.default_rng(2)
+    nd, m = 1001, relax.LBFGS_MEMORY
+    mem_s, mem_y, g = rng.standard_normal((m, nd)), rng.standard_normal((m, nd)), rng.standard_normal(nd)
+    slots = fused._chrono(4, count, m)
+    out = [(np.full((m, m), np.nan), np.full((m, m), np.nan), np.full(m, np.nan), np.full(m, np.nan)) for _ in range(2)]
+    fused._gram(mem_s, mem_y, g, slots, *out[0])
+    _serial_gram(mem_s, mem_y, g, slots, *out[1])
+    for new, ref in zip(*out):
+        np.testing.assert_array_equal(new, ref)  # NaN where a slot is unused, in both
 
 
 def test_compact_form_equals_two_loop_recursion():

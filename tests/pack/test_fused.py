@@ -326,3 +326,24 @@ def test_result_does_not_depend_on_the_thread_count():
         numba.set_num_threads(threads)
     assert out[0].iterations == out[1].iterations
     assert np.array_equal(out[0].state.positions, out[1].state.positions)
+
+
+def test_compiled_rattler_residual_equals_its_definition(system):
+    """_System.residual (one compiled pass) against its definition: the list's contacts, iterative
+    rattler removal, the largest net force over the rest divided by the mean contact force."""
+    from pack.forces import contact_pairs
+    from pack.network import rattlers
+    ev = system.evaluate()
+    res, ratt = system.residual(ev)
+    i, j = contact_pairs(system.s, system.cell, system.nl, system.radii)
+    ratt_ref, _ = rattlers(len(system.radii), i, j)
+    assert np.array_equal(ratt, ratt_ref)
+    ref = float(np.sqrt((ev.forces[~ratt_ref] ** 2).sum(axis=1).max())) / ev.mean_force
+    assert res == ref
+
+
+def test_compiled_rattler_residual_of_an_all_rattler_pack_is_infinite():
+    p = pack.random_pack(n=8, seed=SEED, solid_fraction=0.05)
+    sysm = relax._System(p, (emt.GLASS,), np.eye(3) * 1e5, "full", relax.SKIN_FRACTION * 1e-3)
+    res, ratt = sysm.residual(sysm.evaluate())
+    assert res == float("inf") and ratt.all()

@@ -36,7 +36,11 @@ Measured on the 2-core machine, N = 4000 glass at 100 kPa, final stage: 0.69 ms 
 (2.48-2.61 ms at N = 16 000). Iterations of the block from one creeping N = 4000 state, median of the
 per-run minima over 8 runs alternating with the previous version: 0.533 -> 0.455 ms (chunked direction,
 fused trial and gradient passes), then 0.480 -> 0.378 ms in its own comparison (four pairs per sweep,
-no stiffness); whole benchmark runs: 0.44 ms per iteration at N = 4000 and 1.79 ms at 16 000.
+no stiffness); whole benchmark runs: 0.44 ms per iteration at N = 4000 and 1.78 ms at 16 000. The
+per-pair Hertz prefactors, the chunk ranges of the evaluation, the threaded Gram rebuild, the faster
+neighbour list and the compiled residual (all bit-identical: the same iterations) then took whole N = 4000
+seed-3 runs from a median of 10.6 s to 9.7 s (6 alternating runs each); the block alone did not change
+beyond the machine's noise (0.381 -> 0.370 ms at N = 4000, 1.65 -> 1.74 ms at 16 000, medians of minima).
 
 Arithmetic: sequential IEEE order everywhere (no fastmath), and the chunks are fixed, not per thread:
 the numbers do not depend on the thread count or the CPU's vector width. They differ from the Python

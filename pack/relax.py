@@ -60,16 +60,18 @@ Measured (glass, 0.9–1.1 mm, seed 1, 100 kPa, force_tol 1e-8): N = 1000 direct
 51 964 iterations, 18.3 s; overshoot 1e7 -> 1e6 -> 1e5 Pa phi 0.6361, Z 6.175, 8 487 iterations, 6.8 s.
 N = 4000 direct phi 0.6394, Z 6.174, 198 510 iterations, 389 s; overshoot (method lbfgs) phi 0.6396,
 Z 6.175, 31 551 iterations, 43.8 s; N = 16 000 overshoot 49 949 iterations, 341 s (shared machine; Python
-loop). With the compiled iteration (:mod:`pack.fused`), medians over seeds 1-6 (method lbfgs):
-N = 1000 10 065 iterations, 1.4 s; 4000 52 217, 23.1 s; 16 000 90 490, 164 s (``benchmarks/pack_relax.py``,
-time ~ N^1.71; the same iterations as the run before the last bit-identical speedups, which gave 1.5 /
-23.5 / 156 s: the machine's speed varies by more than they gained); over seeds 1-12 at N = 4000 the median
-is 40 400 iterations, 18.7 s (0.44 ms per iteration). Where the iterations go (100 kPa stage, N = 4000
-seed 3 / N = 16 000 seed 1, stages of 13 302 / 74 307 iterations): creep with the residual at 0.03-1 for
-34 % / 80 % of the stage, then 46 % / 16 % at 1e-2-1e-3 with phi fixed to 6 digits (contacts still
-changing), then a linear tail from 1e-3 to 1e-8 in ~2 100 / ~2 300 iterations; the first stage (10 MPa) compacts to phi 0.64 in ~1 100 iterations and then creeps
-(phi 0.640 -> 0.653 at N = 16 000) until its residual first dips below ``STAGE_FORCE_TOL``. Iteration counts scatter by up to ~8x between seeds (N = 4000: 17 095-133 930) and with any
-change of rounding (the order of rearrangements is chaotic);
+loop). With the compiled iteration (:mod:`pack.fused`), medians over seeds 1-6 (method lbfgs): N = 1000
+10 065 iterations, 1.4 s; 4000 52 217, 23.1 s; 16 000 90 490, 164 s (``benchmarks/pack_relax.py``, time ~
+N^1.71; the same iterations as the run before the last bit-identical speedups, which gave 1.5 / 23.5 /
+156 s: the machine's speed varies by more than they gained); over seeds 1-12 at N = 4000 the median is
+40 400 iterations, 18.7 s (0.44 ms per iteration; 21.7 s in a slower sitting, same iterations). Where the
+iterations go (100 kPa stage, N = 4000 seed 3 / N = 16 000 seed 1, stages of 13 302 / 74 307 iterations):
+creep with the residual at 0.03-1 for 34 % / 80 % of the stage, then 46 % / 16 % at 1e-2-1e-3 with phi fixed
+to 6 digits (contacts still changing), then a linear tail from 1e-3 to 1e-8 in ~2 100 / ~2 300 iterations;
+the first stage (10 MPa) compacts to phi 0.64 in ~1 100 iterations and then creeps (phi 0.640 -> 0.653 at N
+= 16 000) until its residual first dips below ``STAGE_FORCE_TOL``. Iteration counts scatter by up to ~8x
+between seeds (N = 4000: 17 095-133 930) and with any change of rounding (the order of rearrangements is
+chaotic);
 Z is stable to 0.01. The count grows about linearly with N, and what sets it is the dynamics, not the
 conditioning (all measured): during the final-stage creep > 99 % of the non-rattler grains carry a net
 force above 1e-3 of the mean contact force until the last ~10 % of the iterations (N = 4000), so no

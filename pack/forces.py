@@ -220,8 +220,9 @@ def _accumulate_forces(s, cell, pi, pj, shift, f_pref, u_pref, radii, lo, hi, fo
     Forces, energy, virial and contact counts are those of :func:`_accumulate` bit for bit: the same
     operations in the same order (``emt.contact.hertz_force`` is its prefactor times delta sqrt(delta),
     the energy likewise). out[:13] as in :func:`_accumulate`, with out[2] (sum k r^2) = 0. Measured in
-    isolation, N = 4000 (17 865 pairs, 2 threads, minimum of 30 alternating rounds): 0.135 ms against
-    0.167 ms for the stiffness-free :func:`_accumulate` it replaces in the block."""
+    isolation with a scratch version of this loop (energy as 0.4 f delta), N = 4000 (17 865 pairs, 2
+    threads, minimum of 30 alternating rounds): 0.135 ms against 0.167 ms for the stiffness-free
+    :func:`_accumulate` it replaces in the block."""
     c00 = cell[0, 0]
     c01 = cell[0, 1]
     c02 = cell[0, 2]

@@ -128,17 +128,26 @@ def _sep(s, cell, shift, a, b, c):
 
 
 @numba.njit(cache=True, inline="always")
+def _overlap(x, y, z, rsum):
+    """Branch l = (x, y, z) [m] of a pair whose radii sum to rsum [m]: (in contact, |l|^2 [m^2], |l| [m],
+    overlap delta = rsum - |l| [m]); |l| and delta are 0 when not in contact (no square root taken)."""
+    r2 = x * x + y * y + z * z
+    if r2 >= rsum * rsum:
+        return False, r2, 0.0, 0.0
+    r = np.sqrt(r2)
+    return True, r2, r, rsum - r
+
+
+@numba.njit(cache=True, inline="always")
 def _pair(s, cell, shift, e_star, r_star, radii, a, b, c):
     """Pair c (grains a, b): (in contact, branch x, y, z [m], r^2 [m^2], force on b fx, fy, fz [N], its
     magnitude f [N], stiffness k [N/m], energy [J]). The force is f l / |l| along the branch l: central,
     so the contact's virial f_a l_b is symmetric."""
     x, y, z = _sep(s, cell, shift, a, b, c)
-    r2 = x * x + y * y + z * z
     rsum = radii[a] + radii[b]
-    if r2 >= rsum * rsum:
+    hit, r2, r, delta = _overlap(x, y, z, rsum)
+    if not hit:
         return False, x, y, z, r2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-    r = np.sqrt(r2)
-    delta = rsum - r
     f = _hertz_force(delta, e_star[c], r_star[c])
     k = _hertz_stiffness(delta, e_star[c], r_star[c])
     e = _hertz_energy(delta, e_star[c], r_star[c])
@@ -245,12 +254,10 @@ def _accumulate_forces(s, cell, pi, pj, shift, f_pref, u_pref, radii, lo, hi, fo
         x = d0 * c00 + d1 * c10 + d2 * c20
         y = d0 * c01 + d1 * c11 + d2 * c21
         z = d0 * c02 + d1 * c12 + d2 * c22
-        r2 = x * x + y * y + z * z
         rsum = radii[a] + radii[b]
-        if r2 >= rsum * rsum:
+        hit, r2, r, delta = _overlap(x, y, z, rsum)
+        if not hit:
             continue
-        r = np.sqrt(r2)
-        delta = rsum - r
         sq = np.sqrt(delta)
         f = f_pref[c] * delta * sq
         energy += u_pref[c] * delta * delta * sq
@@ -446,12 +453,10 @@ def _hessian(s, cell, pi, pj, shift, e_star, r_star, radii, dof, basis, rows, co
         a = pi[c]
         b = pj[c]
         x, y, z = _sep(s, cell, shift, a, b, c)
-        r2 = x * x + y * y + z * z
         rsum = radii[a] + radii[b]
-        if r2 >= rsum * rsum:
+        hit, r2, r, delta = _overlap(x, y, z, rsum)
+        if not hit:
             continue
-        r = np.sqrt(r2)
-        delta = rsum - r
         d[0], d[1], d[2] = x, y, z
         if r > 1e-12 * rsum:
             n[0], n[1], n[2] = x / r, y / r, z / r

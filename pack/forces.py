@@ -245,12 +245,19 @@ def _accumulate_forces(s, cell, pi, pj, shift, f_pref, u_pref, radii, lo, hi, fo
     fsum = 0.0
     ncon = 0.0
     v00 = v01 = v02 = v11 = v12 = v22 = 0.0
-    for c in range(lo, hi):
-        a = pi[c]
-        b = pj[c]
-        d0 = s[b, 0] - s[a, 0] + shift[c, 0]
-        d1 = s[b, 1] - s[a, 1] + shift[c, 1]
-        d2 = s[b, 2] - s[a, 2] + shift[c, 2]
+    # the chunk's pair arrays as views from 0 and the grain indices unsigned: numba then emits no
+    # negative-index wraparound test per access (N = 4000, 17 784 pairs, 2 threads: 0.198 -> 0.174 ms)
+    pi_c = pi[lo:hi]
+    pj_c = pj[lo:hi]
+    shift_c = shift[lo:hi]
+    fp_c = f_pref[lo:hi]
+    up_c = u_pref[lo:hi]
+    for c in range(pi_c.shape[0]):
+        a = np.uint64(pi_c[c])
+        b = np.uint64(pj_c[c])
+        d0 = s[b, 0] - s[a, 0] + shift_c[c, 0]
+        d1 = s[b, 1] - s[a, 1] + shift_c[c, 1]
+        d2 = s[b, 2] - s[a, 2] + shift_c[c, 2]
         x = d0 * c00 + d1 * c10 + d2 * c20
         y = d0 * c01 + d1 * c11 + d2 * c21
         z = d0 * c02 + d1 * c12 + d2 * c22
@@ -259,8 +266,8 @@ def _accumulate_forces(s, cell, pi, pj, shift, f_pref, u_pref, radii, lo, hi, fo
         if not hit:
             continue
         sq = np.sqrt(delta)
-        f = f_pref[c] * delta * sq
-        energy += u_pref[c] * delta * delta * sq
+        f = fp_c[c] * delta * sq
+        energy += up_c[c] * delta * delta * sq
         if r > 1e-12 * rsum:
             fr = f / r
             fx = fr * x
@@ -279,33 +286,23 @@ def _accumulate_forces(s, cell, pi, pj, shift, f_pref, u_pref, radii, lo, hi, fo
 
 
 
-@numba.njit(cache=True, parallel=True)
-def _evaluate_forces_chunked(s, cell, pi, pj, shift, f_pref, u_pref, radii, chunk_range, forces, virial, count, fb,
-                             cb, sums):
-    """The L-BFGS block's evaluation: :func:`_accumulate_forces` over the ``fb.shape[0]`` (=
-    ``PAIR_CHUNKS``) fixed pair chunks in parallel (numba ``prange``).
+@numba.njit(cache=True)
+def _clear_range(fb, cb, lo, hi):
+    """fb[lo:hi] = 0, cb[lo:hi] = 0 (one chunk's buffers over the grains its pairs touch)."""
+    f = fb[lo:hi]
+    c = cb[lo:hi]
+    for a in range(f.shape[0]):
+        f[a, 0] = 0.0
+        f[a, 1] = 0.0
+        f[a, 2] = 0.0
+        c[a] = 0
 
-    Each chunk accumulates into its own buffers (``fb`` (C, N, 3), ``cb``; the virial in registers, so no
-    two threads write one cache line), then the chunks are summed in chunk order into ``forces``,
-    ``count`` and ``virial``. A chunk's pairs touch only the grains ``chunk_range[c]``
-    (``NeighbourList.chunk_range``; a window of about N / C grains plus the neighbours' index spread in
-    the spatially sorted order), so only that part of its buffers is cleared and summed: the other
-    entries would add exact zeros (the sums start from +0.0 and a sum of +0.0 and any number is that
-    number), so the result is that of summing every buffer entry bit for bit. Returns (energy, sum f, 0,
-    contacts); equal to :func:`_evaluate` up to the order of the floating-point sums. No contact stiffness
-    (L-BFGS does not use it)."""
-    m = pi.shape[0]
+
+@numba.njit(cache=True)
+def _merge_chunks(fb, cb, chunk_range, forces, count, lo, hi):
+    """forces[a] and count[a] for grains a in [lo, hi): the chunk buffers that cover a, summed in chunk order."""
     nch = fb.shape[0]
-    n = s.shape[0]
-    for ch in numba.prange(nch):
-        for a in range(chunk_range[ch, 0], chunk_range[ch, 1] + 1):
-            fb[ch, a, 0] = 0.0
-            fb[ch, a, 1] = 0.0
-            fb[ch, a, 2] = 0.0
-            cb[ch, a] = 0
-        _accumulate_forces(s, cell, pi, pj, shift, f_pref, u_pref, radii, m * ch // nch, m * (ch + 1) // nch,
-                           fb[ch], cb[ch], sums[ch])
-    for a in numba.prange(n):
+    for a in range(lo, hi):
         f0 = 0.0
         f1 = 0.0
         f2 = 0.0
@@ -328,6 +325,32 @@ def _evaluate_forces_chunked(s, cell, pi, pj, shift, f_pref, u_pref, radii, chun
         forces[a, 1] = f1
         forces[a, 2] = f2
         count[a] = c0
+
+
+@numba.njit(cache=True, parallel=True)
+def _evaluate_forces_chunked(s, cell, pi, pj, shift, f_pref, u_pref, radii, chunk_range, forces, virial, count, fb,
+                             cb, sums):
+    """The L-BFGS block's evaluation: :func:`_accumulate_forces` over the ``fb.shape[0]`` (=
+    ``PAIR_CHUNKS``) fixed pair chunks in parallel (numba ``prange``).
+
+    Each chunk accumulates into its own buffers (``fb`` (C, N, 3), ``cb``; the virial in registers, so no
+    two threads write one cache line), then the chunks are summed in chunk order into ``forces``,
+    ``count`` and ``virial``. A chunk's pairs touch only the grains ``chunk_range[c]``
+    (``NeighbourList.chunk_range``; a window of about N / C grains plus the neighbours' index spread in
+    the spatially sorted order), so only that part of its buffers is cleared and summed: the other
+    entries would add exact zeros (the sums start from +0.0 and a sum of +0.0 and any number is that
+    number), so the result is that of summing every buffer entry bit for bit. Returns (energy, sum f, 0,
+    contacts); equal to :func:`_evaluate` up to the order of the floating-point sums. No contact stiffness
+    (L-BFGS does not use it)."""
+    m = pi.shape[0]
+    nch = fb.shape[0]
+    n = s.shape[0]
+    for ch in numba.prange(nch):
+        _clear_range(fb[ch], cb[ch], chunk_range[ch, 0], chunk_range[ch, 1] + 1)
+        _accumulate_forces(s, cell, pi, pj, shift, f_pref, u_pref, radii, m * ch // nch, m * (ch + 1) // nch,
+                           fb[ch], cb[ch], sums[ch])
+    for ch in numba.prange(nch):  # the sum over chunks, in fixed grain chunks
+        _merge_chunks(fb, cb, chunk_range, forces, count, n * ch // nch, n * (ch + 1) // nch)
     tot = sums[0].copy()
     for ch in range(1, nch):
         for t in range(13):

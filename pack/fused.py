@@ -29,7 +29,18 @@ What makes the compiled iteration cheaper than a transcription of the Python one
   reads the share of the memory that it has just read into its own core's cache), the trial positions
   with the half-skin displacement (:func:`_trial_disp2`), and the gradient with the new pair's inner
   products (:func:`_gradient_pair`);
-- an accepted step swaps the current and trial buffers instead of copying them.
+- an accepted step swaps the current and trial buffers instead of copying them;
+- each chunk of a threaded pass is one call of a serial function (``_direction_chunk``, ``_memory_chunk``,
+  ``_trial_chunk``, ``_gradient_chunk``, :func:`pack.forces._accumulate_forces`) that loops over array
+  views starting at 0 (``x[lo:hi]`` indexed by ``range(len)``), and the pair loop casts its grain indices
+  to unsigned. numba tests every index that may be negative (a ``range(lo, hi)`` variable, an index read
+  from an array) for Python's wraparound, and that test per access kept LLVM from vectorising the
+  elementwise loops. The same operations in the same order, so the same numbers to the last bit (N = 4000
+  seed 3 still 17 827 iterations, 166 rebuilds). Measured, 2 threads, minima: direction at 12 006
+  coordinates 0.058-0.099 -> 0.032 ms, memory pass 0.068-0.090 -> 0.035-0.052 ms, evaluation at N = 4000
+  (17 784 pairs) 0.198 -> 0.174 ms; whole N = 4000 seed-3 runs, alternating, 9.15 / 8.83 / 10.08 s ->
+  7.74 / 7.90 / 7.22 s (the block 8.01 / 7.65 / 8.54 s -> 6.52 / 6.54 / 5.99 s); the block at N = 16 000
+  2.20 / 2.41 -> 2.01 / 1.69 ms per iteration.
 
 Measured on the 2-core machine, N = 4000 glass at 100 kPa, final stage: 0.69 ms per iteration
 (1.26 ms in the Python loop) with serial coordinate passes; 0.61-0.67 ms with the chunked memory pass
@@ -197,12 +208,14 @@ def _gram(mem_s, mem_y, g, slots, sy, yy, a, b):
 def _dots4(mem_s, mem_y, slots, ii, v, lo, hi, part, c):
     """part[c, 2 (ii+u)] = s_k . v and part[c, 2 (ii+u) + 1] = y_k . v over t in [lo, hi), k = slots[ii+u],
     u = 0..3, in one sweep (each sum in t order, as four separate sweeps would give)."""
-    s0, s1, s2, s3 = mem_s[slots[ii]], mem_s[slots[ii + 1]], mem_s[slots[ii + 2]], mem_s[slots[ii + 3]]
-    y0, y1, y2, y3 = mem_y[slots[ii]], mem_y[slots[ii + 1]], mem_y[slots[ii + 2]], mem_y[slots[ii + 3]]
+    k0, k1, k2, k3 = slots[ii], slots[ii + 1], slots[ii + 2], slots[ii + 3]
+    s0, s1, s2, s3 = mem_s[k0, lo:hi], mem_s[k1, lo:hi], mem_s[k2, lo:hi], mem_s[k3, lo:hi]
+    y0, y1, y2, y3 = mem_y[k0, lo:hi], mem_y[k1, lo:hi], mem_y[k2, lo:hi], mem_y[k3, lo:hi]
+    vc = v[lo:hi]
     a0 = a1 = a2 = a3 = 0.0
     b0 = b1 = b2 = b3 = 0.0
-    for t in range(lo, hi):
-        vt = v[t]
+    for t in range(vc.shape[0]):  # views from 0: no negative-index wraparound test per access
+        vt = vc[t]
         a0 += s0[t] * vt
         b0 += y0[t] * vt
         a1 += s1[t] * vt
@@ -226,15 +239,49 @@ def _axpy8(p, mem_s, mem_y, slots, ii, cs, cy, lo, hi):
     """p[t] -= cs_k s_k[t] + cy_k y_k[t] for k = slots[ii], ..., slots[ii+3] in that order, t in [lo, hi),
     in one sweep over p (the same operations, in the same order, as four sweeps p[t] -= cs_k s_k[t] + cy_k y_k[t])."""
     k0, k1, k2, k3 = slots[ii], slots[ii + 1], slots[ii + 2], slots[ii + 3]
-    s0, s1, s2, s3 = mem_s[k0], mem_s[k1], mem_s[k2], mem_s[k3]
-    y0, y1, y2, y3 = mem_y[k0], mem_y[k1], mem_y[k2], mem_y[k3]
+    s0, s1, s2, s3 = mem_s[k0, lo:hi], mem_s[k1, lo:hi], mem_s[k2, lo:hi], mem_s[k3, lo:hi]
+    y0, y1, y2, y3 = mem_y[k0, lo:hi], mem_y[k1, lo:hi], mem_y[k2, lo:hi], mem_y[k3, lo:hi]
     e0, e1, e2, e3 = cs[k0], cs[k1], cs[k2], cs[k3]
     f0, f1, f2, f3 = cy[k0], cy[k1], cy[k2], cy[k3]
-    for t in range(lo, hi):
-        v = p[t] - (e0 * s0[t] + f0 * y0[t])
+    pc = p[lo:hi]
+    for t in range(pc.shape[0]):  # views from 0: no wraparound test, so the loop vectorises
+        v = pc[t] - (e0 * s0[t] + f0 * y0[t])
         v = v - (e1 * s1[t] + f1 * y1[t])
         v = v - (e2 * s2[t] + f2 * y2[t])
-        p[t] = v - (e3 * s3[t] + f3 * y3[t])
+        pc[t] = v - (e3 * s3[t] + f3 * y3[t])
+
+
+@numba.njit(cache=True)
+def _direction_chunk(g, gamma, mem_s, mem_y, slots, cs, cy, p, lo, hi):
+    """p[t] = -(gamma g[t] + sum_i cs_i s_i[t] + cy_i y_i[t]) for t in [lo, hi) (terms subtracted in slot
+    order, four pairs per sweep); returns (sum g[t] p[t], max |p[t]|) over the chunk, summed in t order."""
+    m = slots.shape[0]
+    pc = p[lo:hi]
+    gc = g[lo:hi]
+    nc = pc.shape[0]
+    for t in range(nc):
+        pc[t] = -gamma * gc[t]
+    ii = 0
+    while ii + 4 <= m:  # four pairs per sweep over p, subtracted in slot order
+        _axpy8(p, mem_s, mem_y, slots, ii, cs, cy, lo, hi)
+        ii += 4
+    while ii < m:
+        k = slots[ii]
+        c1 = cs[k]
+        c2 = cy[k]
+        rs = mem_s[k, lo:hi]
+        ry = mem_y[k, lo:hi]
+        for t in range(nc):
+            pc[t] -= c1 * rs[t] + c2 * ry[t]
+        ii += 1
+    acc = 0.0
+    big = 0.0
+    for t in range(nc):
+        acc += gc[t] * pc[t]
+        v = abs(pc[t])
+        if v > big:
+            big = v
+    return acc, big
 
 
 @numba.njit(cache=True, parallel=True)
@@ -247,32 +294,8 @@ def _direction_chunked(g, gamma, mem_s, mem_y, slots, cs, cy, p, part):
     into its own core's cache. ``part`` is a work array (chunks, >= 2). Returns (g . p, max |p|)."""
     nd = g.shape[0]
     nch = part.shape[0]
-    m = slots.shape[0]
     for c in numba.prange(nch):
-        lo = nd * c // nch
-        hi = nd * (c + 1) // nch
-        for t in range(lo, hi):
-            p[t] = -gamma * g[t]
-        ii = 0
-        while ii + 4 <= m:  # four pairs per sweep over p, subtracted in slot order
-            _axpy8(p, mem_s, mem_y, slots, ii, cs, cy, lo, hi)
-            ii += 4
-        while ii < m:
-            k = slots[ii]
-            c1 = cs[k]
-            c2 = cy[k]
-            rs = mem_s[k]
-            ry = mem_y[k]
-            for t in range(lo, hi):
-                p[t] -= c1 * rs[t] + c2 * ry[t]
-            ii += 1
-        acc = 0.0
-        big = 0.0
-        for t in range(lo, hi):
-            acc += g[t] * p[t]
-            v = abs(p[t])
-            if v > big:
-                big = v
+        acc, big = _direction_chunk(g, gamma, mem_s, mem_y, slots, cs, cy, p, nd * c // nch, nd * (c + 1) // nch)
         part[c, 0] = acc
         part[c, 1] = big
     slope = 0.0
@@ -284,6 +307,27 @@ def _direction_chunked(g, gamma, mem_s, mem_y, slots, cs, cy, p, part):
     return slope, biggest
 
 
+@numba.njit(cache=True)
+def _trial_chunk(s, inv_cell, p, step, dbar, s_try, s_ref, cell_try, lo, hi):
+    """Grains [lo, hi) of :func:`_trial_disp2`; returns their largest displacement^2 [m^2]. On views that
+    start at 0 (no negative-index wraparound test per access)."""
+    sc = s[lo:hi]
+    st = s_try[lo:hi]
+    sr = s_ref[lo:hi]
+    pc = p[3 * lo:3 * hi]
+    best = 0.0
+    for a in range(sc.shape[0]):
+        d0 = (step * pc[3 * a]) * dbar
+        d1 = (step * pc[3 * a + 1]) * dbar
+        d2 = (step * pc[3 * a + 2]) * dbar
+        for q in range(3):
+            st[a, q] = sc[a, q] + (d0 * inv_cell[0, q] + d1 * inv_cell[1, q] + d2 * inv_cell[2, q])
+        v = _disp2(st, sr, cell_try, a)
+        if v > best:
+            best = v
+    return best
+
+
 @numba.njit(cache=True, parallel=True)
 def _trial_disp2(s, inv_cell, p, step, dbar, s_try, s_ref, cell_try, part):
     """s_try = s + (step p dbar) @ inv_cell (the position part of ``pack.relax._apply``), and in the same pass
@@ -293,22 +337,37 @@ def _trial_disp2(s, inv_cell, p, step, dbar, s_try, s_ref, cell_try, part):
     n = s.shape[0]
     nch = part.shape[0]
     for c in numba.prange(nch):
-        best = 0.0
-        for a in range(n * c // nch, n * (c + 1) // nch):
-            d0 = (step * p[3 * a]) * dbar
-            d1 = (step * p[3 * a + 1]) * dbar
-            d2 = (step * p[3 * a + 2]) * dbar
-            for q in range(3):
-                s_try[a, q] = s[a, q] + (d0 * inv_cell[0, q] + d1 * inv_cell[1, q] + d2 * inv_cell[2, q])
-            v = _disp2(s_try, s_ref, cell_try, a)
-            if v > best:
-                best = v
-        part[c, 0] = best
+        part[c, 0] = _trial_chunk(s, inv_cell, p, step, dbar, s_try, s_ref, cell_try, n * c // nch, n * (c + 1) // nch)
     best = 0.0
     for c in range(nch):
         if part[c, 0] > best:
             best = part[c, 0]
     return best
+
+
+@numba.njit(cache=True)
+def _gradient_chunk(forces, f0, g_new, g, p, step, part, c, lo, hi):
+    """Grains [lo, hi) of :func:`_gradient_pair` (part[c, :3] = their s . y, y . y, g_new . p), on views
+    that start at 0."""
+    fc = forces[lo:hi]
+    gn = g_new[3 * lo:3 * hi]
+    gc = g[3 * lo:3 * hi]
+    pc = p[3 * lo:3 * hi]
+    spy = 0.0
+    ypy = 0.0
+    gnp = 0.0
+    for a in range(fc.shape[0]):
+        for q in range(3):
+            t = 3 * a + q
+            gv = -fc[a, q] / f0
+            gn[t] = gv
+            yv = gv - gc[t]
+            spy += (step * pc[t]) * yv
+            ypy += yv * yv
+            gnp += gv * pc[t]
+    part[c, 0] = spy
+    part[c, 1] = ypy
+    part[c, 2] = gnp
 
 
 @numba.njit(cache=True, parallel=True)
@@ -321,21 +380,7 @@ def _gradient_pair(forces, virial, volume, target, basis, f0, L, g_new, g, p, st
     n = forces.shape[0]
     nch = part.shape[0]
     for c in numba.prange(nch):
-        spy = 0.0
-        ypy = 0.0
-        gnp = 0.0
-        for a in range(n * c // nch, n * (c + 1) // nch):
-            for q in range(3):
-                t = 3 * a + q
-                gv = -forces[a, q] / f0
-                g_new[t] = gv
-                yv = gv - g[t]
-                spy += (step * p[t]) * yv
-                ypy += yv * yv
-                gnp += gv * p[t]
-        part[c, 0] = spy
-        part[c, 1] = ypy
-        part[c, 2] = gnp
+        _gradient_chunk(forces, f0, g_new, g, p, step, part, c, n * c // nch, n * (c + 1) // nch)
     spy = 0.0
     ypy = 0.0
     gnp = 0.0
@@ -358,6 +403,52 @@ def _gradient_pair(forces, virial, volume, target, basis, f0, L, g_new, g, p, st
     return spy, ypy, gnp
 
 
+@numba.njit(cache=True)
+def _memory_chunk(g, g_new, p, step, mem_s, mem_y, slots, h, store, part, c, lo, hi):
+    """One coordinate chunk [lo, hi) of :func:`_memory_pass`: its share of the inner products into part[c]
+    (and, when ``store``, the new pair's entries and products)."""
+    m = slots.shape[0]
+    ii = 0
+    while ii + 4 <= m:  # four pairs per sweep: each g_new[t] is loaded once for 8 products
+        _dots4(mem_s, mem_y, slots, ii, g_new, lo, hi, part, c)
+        ii += 4
+    gn = g_new[lo:hi]
+    nc = gn.shape[0]
+    while ii < m:
+        rs = mem_s[slots[ii], lo:hi]
+        ry = mem_y[slots[ii], lo:hi]
+        acc_s = 0.0
+        acc_y = 0.0
+        for t in range(nc):
+            acc_s += rs[t] * gn[t]
+            acc_y += ry[t] * gn[t]
+        part[c, 2 * ii] = acc_s
+        part[c, 2 * ii + 1] = acc_y
+        ii += 1
+    if store:
+        rs = mem_s[h, lo:hi]
+        ry = mem_y[h, lo:hi]
+        pc = p[lo:hi]
+        gc = g[lo:hi]
+        acc_a = 0.0
+        acc_b = 0.0
+        acc_sy = 0.0
+        acc_yy = 0.0
+        for t in range(nc):
+            sv = step * pc[t]
+            yv = gn[t] - gc[t]
+            rs[t] = sv
+            ry[t] = yv
+            acc_a += sv * gn[t]
+            acc_b += yv * gn[t]
+            acc_sy += sv * yv
+            acc_yy += yv * yv
+        part[c, 2 * m] = acc_a
+        part[c, 2 * m + 1] = acc_b
+        part[c, 2 * m + 2] = acc_sy
+        part[c, 2 * m + 3] = acc_yy
+
+
 @numba.njit(cache=True, parallel=True)
 def _memory_pass(g, g_new, p, step, mem_s, mem_y, slots, h, store, a, b, sy_col, yy_col, part):
     """After an accepted step, for the stored pairs in ``slots`` (h excluded): sy_col = S^T y and
@@ -370,48 +461,13 @@ def _memory_pass(g, g_new, p, step, mem_s, mem_y, slots, h, store, a, b, sy_col,
     sums its share in sequential order and the chunk sums are added in chunk order, so the result does
     not depend on the thread count (like the pair chunks of :func:`pack.forces._evaluate_forces_chunked`).
     ``part`` is a work array of shape (chunks, 2 m + 4), m = len(slots). Measured at 12 006 coordinates
-    (N = 4000), 20 inner products: 0.185 ms serial, 0.103 ms in 4 chunks on 2 threads."""
+    (N = 4000), 20 inner products: 0.185 ms serial, 0.103 ms in 4 chunks on 2 threads; 0.035-0.052 ms
+    with each chunk on views from 0 (:func:`_memory_chunk`; module docstring)."""
     nd = g.shape[0]
     m = slots.shape[0]
     nch = part.shape[0]
     for c in numba.prange(nch):
-        lo = nd * c // nch
-        hi = nd * (c + 1) // nch
-        ii = 0
-        while ii + 4 <= m:  # four pairs per sweep: each g_new[t] is loaded once for 8 products
-            _dots4(mem_s, mem_y, slots, ii, g_new, lo, hi, part, c)
-            ii += 4
-        while ii < m:
-            rs = mem_s[slots[ii]]
-            ry = mem_y[slots[ii]]
-            acc_s = 0.0
-            acc_y = 0.0
-            for t in range(lo, hi):
-                acc_s += rs[t] * g_new[t]
-                acc_y += ry[t] * g_new[t]
-            part[c, 2 * ii] = acc_s
-            part[c, 2 * ii + 1] = acc_y
-            ii += 1
-        if store:
-            rs = mem_s[h]
-            ry = mem_y[h]
-            acc_a = 0.0
-            acc_b = 0.0
-            acc_sy = 0.0
-            acc_yy = 0.0
-            for t in range(lo, hi):
-                sv = step * p[t]
-                yv = g_new[t] - g[t]
-                rs[t] = sv
-                ry[t] = yv
-                acc_a += sv * g_new[t]
-                acc_b += yv * g_new[t]
-                acc_sy += sv * yv
-                acc_yy += yv * yv
-            part[c, 2 * m] = acc_a
-            part[c, 2 * m + 1] = acc_b
-            part[c, 2 * m + 2] = acc_sy
-            part[c, 2 * m + 3] = acc_yy
+        _memory_chunk(g, g_new, p, step, mem_s, mem_y, slots, h, store, part, c, nd * c // nch, nd * (c + 1) // nch)
     for ii in range(m):
         k = slots[ii]
         an = 0.0

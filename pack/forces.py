@@ -130,12 +130,21 @@ def _sep(s, cell, shift, a, b, c):
 @numba.njit(cache=True, inline="always")
 def _overlap(x, y, z, rsum):
     """Branch l = (x, y, z) [m] of a pair whose radii sum to rsum [m]: (in contact, |l|^2 [m^2], |l| [m],
-    overlap delta = rsum - |l| [m]); |l| and delta are 0 when not in contact (no square root taken)."""
+    overlap delta = rsum - |l| [m]); |l| and delta are 0 when not in contact (no square root taken when
+    |l|^2 >= rsum^2).
+
+    The one test of "in contact" for every pair loop of the list (forces, energy, Hessian, the contact
+    arrays and flags): |l|^2 < rsum^2 and delta > 0 (``pack.state``: a contact has delta > 0). The
+    second condition excludes a pair whose rounded delta is 0, and the contact loops apply both, so a
+    pair at the touching distance is a contact in all of them or in none."""
     r2 = x * x + y * y + z * z
     if r2 >= rsum * rsum:
         return False, r2, 0.0, 0.0
     r = np.sqrt(r2)
-    return True, r2, r, rsum - r
+    delta = rsum - r
+    if not delta > 0.0:
+        return False, r2, 0.0, 0.0
+    return True, r2, r, delta
 
 
 @numba.njit(cache=True, inline="always")
@@ -382,21 +391,21 @@ def _contacts(s, cell, pi, pj, shift, e_star, r_star, radii, keep, branch, overl
         branch[c, 0] = x
         branch[c, 1] = y
         branch[c, 2] = z
-        r = np.sqrt(x * x + y * y + z * z)
-        delta = radii[a] + radii[b] - r
+        hit, _r2, _r, delta = _overlap(x, y, z, radii[a] + radii[b])
         overlap[c] = delta
-        keep[c] = delta > 0
-        force[c] = _hertz_force(delta, e_star[c], r_star[c])
+        keep[c] = hit
+        force[c] = _hertz_force(delta, e_star[c], r_star[c]) if hit else 0.0
 
 
 @numba.njit(cache=True)
 def _contact_flags(s, cell, pi, pj, shift, radii, keep):
-    """keep[c] = overlap of list pair c > 0, by the same arithmetic as :func:`_contacts`."""
+    """keep[c] = list pair c is in contact, by the test of every pair loop (:func:`_overlap`)."""
     for c in range(pi.shape[0]):
         a = pi[c]
         b = pj[c]
         x, y, z = _sep(s, cell, shift, a, b, c)
-        keep[c] = radii[a] + radii[b] - np.sqrt(x * x + y * y + z * z) > 0
+        hit, _r2, _r, _delta = _overlap(x, y, z, radii[a] + radii[b])
+        keep[c] = hit
 
 
 def contact_pairs(s: np.ndarray, cell: np.ndarray, nl: NeighbourList, radii: np.ndarray):

@@ -207,3 +207,44 @@ def test_contact_pairs_are_the_pairs_of_contact_arrays():
     ci, cj = contact_pairs(s, state.cell, nl, state.radii)
     assert 0 < i.size < nl.count
     assert np.array_equal(ci, i) and np.array_equal(cj, j)
+
+
+def test_pairs_at_the_touching_distance_are_contacts_in_every_pair_loop_or_in_none():
+    """One test of "in contact" (pack.forces._overlap: |l|^2 < rsum^2 and delta > 0) in the force loop,
+    the block's force loop, the contact arrays and the light contact flags: grain pairs placed within a
+    few ulp of the touching distance must come out as the same contacts in all four (a pair whose
+    rounded overlap is 0 carries no force and is no contact)."""
+    from pack.forces import PAIR_CHUNKS, _evaluate_forces_chunked
+    rng = np.random.default_rng(SEED)
+    n_pairs = 400
+    box = 40e-3
+    radii = np.repeat(rng.uniform(0.4e-3, 0.6e-3, n_pairs), 2) * np.tile([1.0, 0.8], n_pairs)
+    x = np.zeros((2 * n_pairs, 3))
+    centres = (np.stack(np.meshgrid(*(np.arange(8),) * 3, indexing="ij"), -1).reshape(-1, 3)[:n_pairs] + 0.5) * 4e-3
+    direction = rng.standard_normal((n_pairs, 3))
+    direction /= np.linalg.norm(direction, axis=1)[:, None]
+    rsum = radii[0::2] + radii[1::2]
+    ulps = rng.integers(-4, 5, n_pairs)  # |l| = rsum within +-4 ulp
+    dist = rsum * (1.0 + ulps * np.finfo(float).eps)
+    x[0::2] = centres
+    x[1::2] = centres + dist[:, None] * direction
+    state = PackState(cell=np.eye(3) * box, positions=x, radii=radii, material=np.zeros(2 * n_pairs, int),
+                      grains=(emt.GLASS,))
+    s, nl = _setup(state, skin=1e-4)
+    assert nl.count == n_pairs  # only the placed pairs are within reach of each other
+    ev = evaluate(s, state.cell, nl, state.radii)
+    i, j, _, overlap, force, _ = contact_arrays(s, state.cell, nl, state.radii)
+    ci, cj = contact_pairs(s, state.cell, nl, state.radii)
+    count = np.zeros(2 * n_pairs, np.int64)
+    np.add.at(count, i, 1)
+    np.add.at(count, j, 1)
+    assert 0 < i.size < n_pairs  # some of the near-touching pairs are contacts, some are not
+    assert np.array_equal(ci, i) and np.array_equal(cj, j)
+    assert np.all(overlap > 0) and np.all(force > 0)
+    assert ev.n_contacts == i.size and np.array_equal(ev.contacts_per_grain, count)
+    out = (np.empty((2 * n_pairs, 3)), np.empty((3, 3)), np.empty(2 * n_pairs, np.int64))
+    bufs = (np.empty((PAIR_CHUNKS, 2 * n_pairs, 3)), np.empty((PAIR_CHUNKS, 2 * n_pairs), np.int64),
+            np.empty((PAIR_CHUNKS, 13)))
+    _energy, _fsum, _kr2, ncon = _evaluate_forces_chunked(s, state.cell, nl.i, nl.j, nl.shift, nl.f_pref, nl.u_pref,
+                                                           state.radii, nl.chunk_range, *out, *bufs)
+    assert ncon == i.size and np.array_equal(out[2], count)

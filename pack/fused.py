@@ -47,7 +47,8 @@ Measured on the 2-core machine, N = 4000 glass at 100 kPa, final stage: 0.69 ms 
 (2.48-2.61 ms at N = 16 000). Iterations of the block from one creeping N = 4000 state, median of the
 per-run minima over 8 runs alternating with the previous version: 0.533 -> 0.455 ms (chunked direction,
 fused trial and gradient passes), then 0.480 -> 0.378 ms in its own comparison (four pairs per sweep,
-no stiffness); whole benchmark runs: 0.44 ms per iteration at N = 4000 and 1.78 ms at 16 000. The
+no stiffness); whole benchmark runs: 0.44 ms per iteration at N = 4000 and 1.78 ms at 16 000 (0.39 and
+1.51 ms with the loops on views from 0, above). The
 per-pair Hertz prefactors, the chunk ranges of the evaluation, the threaded Gram rebuild, the faster
 neighbour list and the compiled residual (all bit-identical: the same iterations) then took whole N = 4000
 seed-3 runs from a median of 10.6 s to 9.7 s (6 alternating runs each); the block alone did not change

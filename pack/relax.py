@@ -61,10 +61,13 @@ Measured (glass, 0.9–1.1 mm, seed 1, 100 kPa, force_tol 1e-8): N = 1000 direct
 N = 4000 direct phi 0.6394, Z 6.174, 198 510 iterations, 389 s; overshoot (method lbfgs) phi 0.6396,
 Z 6.175, 31 551 iterations, 43.8 s; N = 16 000 overshoot 49 949 iterations, 341 s (shared machine; Python
 loop). With the compiled iteration (:mod:`pack.fused`), medians over seeds 1-6 (method lbfgs): N = 1000
-10 065 iterations, 1.4 s; 4000 52 217, 23.1 s; 16 000 90 490, 164 s (``benchmarks/pack_relax.py``, time ~
-N^1.71; the same iterations as the run before the last bit-identical speedups, which gave 1.5 / 23.5 /
-156 s: the machine's speed varies by more than they gained); over seeds 1-12 at N = 4000 the median is
-40 400 iterations, 18.7 s (0.44 ms per iteration; 21.7 s in a slower sitting, same iterations). Where the
+10 065 iterations, 1.5 s; 4000 52 217, 21.4 s; 16 000 90 490, 138 s (``benchmarks/pack_relax.py``, time ~
+N^1.64, 0.39 ms per iteration at N = 4000 and 1.5 ms at 16 000; the same iterations as before the
+bit-identical speedups of the last two sessions, which gave 1.4-1.5 / 23.1-23.5 / 156-164 s); over seeds
+1-12 at N = 4000 the median is 40 400 iterations, 16.6 s. Intermediate stages stopped at a looser
+residual cost more in all (N = 1000, seeds 1-12, median iterations: ``STAGE_FORCE_TOL`` 0.1 10 670, 0.3
+30 013, 1.0 35 670), as do a first stage at 1e8 Pa (10 842) and stages a factor sqrt(10) apart
+(12 857). Where the
 iterations go (100 kPa stage, N = 4000 seed 3 / N = 16 000 seed 1, stages of 13 302 / 74 307 iterations):
 creep with the residual at 0.03-1 for 34 % / 80 % of the stage, then 46 % / 16 % at 1e-2-1e-3 with phi fixed
 to 6 digits (contacts still changing), then a linear tail from 1e-3 to 1e-8 in ~2 100 / ~2 300 iterations;

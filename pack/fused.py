@@ -54,6 +54,11 @@ neighbour list and the compiled residual (all bit-identical: the same iterations
 seed-3 runs from a median of 10.6 s to 9.7 s (6 alternating runs each); the block alone did not change
 beyond the machine's noise (0.381 -> 0.370 ms at N = 4000, 1.65 -> 1.74 ms at 16 000, medians of minima).
 
+``benchmarks/pack_iteration.py`` measures the block per iteration and each pass at a fixed creeping state
+(alternating runs against 9080371, the head before the views from 0, N = 4000: 0.2978 / 0.2926 ms ->
+0.2468 / 0.3827 ms per iteration, minima, the last run in a slower spell of the machine; N = 16 000:
+1.2971 / 1.3404 -> 1.1457 / 1.2171 ms).
+
 Arithmetic: sequential IEEE order everywhere (no fastmath), and the chunks are fixed, not per thread:
 the numbers do not depend on the thread count or the CPU's vector width. They differ from the Python
 loop's by round-off (another order of sums, the compact form, the adjugate 3x3 inverse), and because

@@ -204,10 +204,16 @@ def _accumulate(s, cell, pi, pj, shift, e_star, r_star, radii, lo, hi, forces, c
     kr2 = 0.0
     ncon = 0.0
     v00 = v01 = v02 = v11 = v12 = v22 = 0.0  # in registers, not in a shared array; symmetric (central forces)
-    for c in range(lo, hi):
-        a = pi[c]
-        b = pj[c]
-        hit, x, y, z, r2, fx, fy, fz, f, k, e = _pair(s, cell, shift, e_star, r_star, radii, a, b, c)
+    # views from 0 and unsigned grain indices: no wraparound test per access (as _accumulate_forces)
+    pi_c = pi[lo:hi]
+    pj_c = pj[lo:hi]
+    shift_c = shift[lo:hi]
+    e_c = e_star[lo:hi]
+    r_c = r_star[lo:hi]
+    for c in range(pi_c.shape[0]):
+        a = np.uint64(pi_c[c])
+        b = np.uint64(pj_c[c])
+        hit, x, y, z, r2, fx, fy, fz, f, k, e = _pair(s, cell, shift_c, e_c, r_c, radii, a, b, c)
         if not hit:
             continue
         energy += e

@@ -195,6 +195,15 @@ def _store_sums(out, energy, fsum, kr2, ncon, v00, v01, v02, v11, v12, v22):
     out[10], out[11], out[12] = v02, v12, v22
 
 
+@numba.njit(cache=True, inline="always")
+def _pair_views(pi, pj, shift, p1, p2, lo, hi):
+    """Pairs lo..hi-1 of the list arrays (grains, image shift and two per-pair constants) as views that
+    start at 0. A pair loop over these, with its grain indices cast to unsigned, carries no negative-index
+    wraparound test per access, which numba emits for a ``range(lo, hi)`` index or a signed index read
+    from an array."""
+    return pi[lo:hi], pj[lo:hi], shift[lo:hi], p1[lo:hi], p2[lo:hi]
+
+
 @numba.njit(cache=True)
 def _accumulate(s, cell, pi, pj, shift, e_star, r_star, radii, lo, hi, forces, count, ksum, out):
     """Add pairs lo..hi-1 to ``forces``, ``count`` and ``ksum``; out[:13] = (energy U [J], sum f [N],
@@ -204,12 +213,7 @@ def _accumulate(s, cell, pi, pj, shift, e_star, r_star, radii, lo, hi, forces, c
     kr2 = 0.0
     ncon = 0.0
     v00 = v01 = v02 = v11 = v12 = v22 = 0.0  # in registers, not in a shared array; symmetric (central forces)
-    # views from 0 and unsigned grain indices: no wraparound test per access (as _accumulate_forces)
-    pi_c = pi[lo:hi]
-    pj_c = pj[lo:hi]
-    shift_c = shift[lo:hi]
-    e_c = e_star[lo:hi]
-    r_c = r_star[lo:hi]
+    pi_c, pj_c, shift_c, e_c, r_c = _pair_views(pi, pj, shift, e_star, r_star, lo, hi)
     for c in range(pi_c.shape[0]):
         a = np.uint64(pi_c[c])
         b = np.uint64(pj_c[c])
@@ -260,13 +264,8 @@ def _accumulate_forces(s, cell, pi, pj, shift, f_pref, u_pref, radii, lo, hi, fo
     fsum = 0.0
     ncon = 0.0
     v00 = v01 = v02 = v11 = v12 = v22 = 0.0
-    # the chunk's pair arrays as views from 0 and the grain indices unsigned: numba then emits no
-    # negative-index wraparound test per access (N = 4000, 17 784 pairs, 2 threads: 0.198 -> 0.174 ms)
-    pi_c = pi[lo:hi]
-    pj_c = pj[lo:hi]
-    shift_c = shift[lo:hi]
-    fp_c = f_pref[lo:hi]
-    up_c = u_pref[lo:hi]
+    # N = 4000, 17 784 pairs, 2 threads: 0.198 ms on the whole arrays with signed indices, 0.174 ms on views
+    pi_c, pj_c, shift_c, fp_c, up_c = _pair_views(pi, pj, shift, f_pref, u_pref, lo, hi)
     for c in range(pi_c.shape[0]):
         a = np.uint64(pi_c[c])
         b = np.uint64(pj_c[c])

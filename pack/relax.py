@@ -61,10 +61,11 @@ Measured (glass, 0.9–1.1 mm, seed 1, 100 kPa, force_tol 1e-8): N = 1000 direct
 N = 4000 direct phi 0.6394, Z 6.174, 198 510 iterations, 389 s; overshoot (method lbfgs) phi 0.6396,
 Z 6.175, 31 551 iterations, 43.8 s; N = 16 000 overshoot 49 949 iterations, 341 s (shared machine; Python
 loop). With the compiled iteration (:mod:`pack.fused`), medians over seeds 1-6 (method lbfgs): N = 1000
-10 065 iterations, 1.5 s; 4000 52 217, 21.4 s; 16 000 90 490, 138 s (``benchmarks/pack_relax.py``, time ~
-N^1.64, 0.39 ms per iteration at N = 4000 and 1.5 ms at 16 000; the same iterations as before the
-bit-identical speedups of the last two sessions, which gave 1.4-1.5 / 23.1-23.5 / 156-164 s); over seeds
-1-12 at N = 4000 the median is 40 400 iterations, 16.6 s. Intermediate stages stopped at a looser
+10 065 iterations, 1.1 s; 4000 52 217, 17.8 s; 16 000 90 490, 121 s (``benchmarks/pack_relax.py``, time ~
+N^1.68, 0.34 ms per iteration at N = 4000 and 1.4 ms at 16 000; an hour earlier the same iterations took
+1.5 / 21.4 / 138 s, and 1.4-1.5 / 23.1-23.5 / 156-164 s before the bit-identical speedups of the last two
+sessions); over seeds 1-12 at N = 4000 the median is 40 400 iterations, 14.9 s (16.6 s in the slower
+sitting). Intermediate stages stopped at a looser
 residual cost more in all (N = 1000, seeds 1-12, median iterations: ``STAGE_FORCE_TOL`` 0.1 10 670, 0.3
 30 013, 1.0 35 670), as do a first stage at 1e8 Pa (10 842) and stages a factor sqrt(10) apart
 (12 857). Where the

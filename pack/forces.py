@@ -148,6 +148,15 @@ def _overlap(x, y, z, rsum):
 
 
 @numba.njit(cache=True, inline="always")
+def _in_contact(x, y, z, rsum):
+    """The contact test of :func:`_overlap` (|l|^2 < rsum^2 and rsum - |l| > 0) as one expression without
+    branches, for loops that need only the flag: the square root is taken for every pair, and both
+    comparisons are those of _overlap, so the flag is _overlap's to the last bit."""
+    r2 = x * x + y * y + z * z
+    return (r2 < rsum * rsum) & (rsum - np.sqrt(r2) > 0.0)
+
+
+@numba.njit(cache=True, inline="always")
 def _pair(s, cell, shift, e_star, r_star, radii, a, b, c):
     """Pair c (grains a, b): (in contact, branch x, y, z [m], r^2 [m^2], force on b fx, fy, fz [N], its
     magnitude f [N], stiffness k [N/m], energy [J]). The force is f l / |l| along the branch l: central,
@@ -404,13 +413,14 @@ def _contacts(s, cell, pi, pj, shift, e_star, r_star, radii, keep, branch, overl
 
 @numba.njit(cache=True)
 def _contact_flags(s, cell, pi, pj, shift, radii, keep):
-    """keep[c] = list pair c is in contact, by the test of every pair loop (:func:`_overlap`)."""
+    """keep[c] = list pair c is in contact, by the test of every pair loop (:func:`_overlap`), evaluated
+    without branches (:func:`_in_contact`: with _overlap's early exit this loop took 0.21-0.25 ms instead of
+    0.13-0.16 ms in the rattler-aware residual at N = 4000)."""
     for c in range(pi.shape[0]):
-        a = pi[c]
-        b = pj[c]
+        a = np.uint64(pi[c])  # unsigned: no wraparound test per access (module notes in pack.fused)
+        b = np.uint64(pj[c])
         x, y, z = _sep(s, cell, shift, a, b, c)
-        hit, _r2, _r, _delta = _overlap(x, y, z, radii[a] + radii[b])
-        keep[c] = hit
+        keep[c] = _in_contact(x, y, z, radii[a] + radii[b])
 
 
 def contact_pairs(s: np.ndarray, cell: np.ndarray, nl: NeighbourList, radii: np.ndarray):

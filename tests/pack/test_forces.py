@@ -248,3 +248,28 @@ def test_pairs_at_the_touching_distance_are_contacts_in_every_pair_loop_or_in_no
     _energy, _fsum, _kr2, ncon = _evaluate_forces_chunked(s, state.cell, nl.i, nl.j, nl.shift, nl.f_pref, nl.u_pref,
                                                            state.radii, nl.chunk_range, *out, *bufs)
     assert ncon == i.size and np.array_equal(out[2], count)
+
+
+def test_branch_free_contact_flag_is_the_overlap_test():
+    """pack.forces._in_contact (the flag loops) and _overlap (the force loops) decide "in contact" alike,
+    to the last bit, for separations within a few ulp of the touching distance and far from it."""
+    import numba
+    from pack.forces import _in_contact, _overlap
+
+    @numba.njit
+    def both(x, y, z, rsum, out):
+        for k in range(x.shape[0]):
+            out[k, 0] = _overlap(x[k], y[k], z[k], rsum[k])[0]
+            out[k, 1] = _in_contact(x[k], y[k], z[k], rsum[k])
+
+    rng = np.random.default_rng(SEED)
+    m = 20000
+    u = rng.standard_normal((m, 3))
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    rsum = rng.uniform(0.5e-3, 2e-3, m)
+    scale = np.where(rng.random(m) < 0.8, 1.0 + rng.integers(-4, 5, m) * np.finfo(float).eps, rng.uniform(0.5, 1.5, m))
+    x, y, z = (u * (rsum * scale)[:, None]).T.copy()
+    out = np.zeros((m, 2), np.bool_)
+    both(x, y, z, rsum, out)
+    assert 0 < out[:, 0].sum() < m
+    np.testing.assert_array_equal(out[:, 0], out[:, 1])

@@ -134,9 +134,9 @@ def _overlap(x, y, z, rsum):
     |l|^2 >= rsum^2).
 
     The one test of "in contact" for every pair loop of the list (forces, energy, Hessian, the contact
-    arrays and flags): |l|^2 < rsum^2 and delta > 0 (``pack.state``: a contact has delta > 0). The
-    second condition excludes a pair whose rounded delta is 0, and the contact loops apply both, so a
-    pair at the touching distance is a contact in all of them or in none."""
+    arrays; the flag loops use :func:`_in_contact`, the same test without branches): |l|^2 < rsum^2 and
+    delta > 0 (``pack.state``: a contact has delta > 0). The second condition excludes a pair whose
+    rounded delta is 0, so a pair at the touching distance is a contact in all of them or in none."""
     r2 = x * x + y * y + z * z
     if r2 >= rsum * rsum:
         return False, r2, 0.0, 0.0

@@ -61,11 +61,12 @@ Measured (glass, 0.9–1.1 mm, seed 1, 100 kPa, force_tol 1e-8): N = 1000 direct
 N = 4000 direct phi 0.6394, Z 6.174, 198 510 iterations, 389 s; overshoot (method lbfgs) phi 0.6396,
 Z 6.175, 31 551 iterations, 43.8 s; N = 16 000 overshoot 49 949 iterations, 341 s (shared machine; Python
 loop). With the compiled iteration (:mod:`pack.fused`), medians over seeds 1-6 (method lbfgs): N = 1000
-10 065 iterations, 1.1 s; 4000 52 217, 17.8 s; 16 000 90 490, 121 s (``benchmarks/pack_relax.py``, time ~
-N^1.68, 0.34 ms per iteration at N = 4000 and 1.4 ms at 16 000; an hour earlier the same iterations took
-1.5 / 21.4 / 138 s, and 1.4-1.5 / 23.1-23.5 / 156-164 s before the bit-identical speedups of the last two
-sessions); over seeds 1-12 at N = 4000 the median is 40 400 iterations, 14.9 s (16.6 s in the slower
-sitting). Intermediate stages stopped at a looser
+10 065 iterations, 0.94 s; 4000 52 217, 14.1 s; 16 000 90 490, 109 s (``benchmarks/pack_relax.py``, time ~
+N^1.71, 0.27 ms per iteration at N = 4000 and 1.2 ms at 16 000; the same iterations took 1.1 / 17.8 / 121 s
+and 1.5 / 21.4 / 138 s in two sittings of the session before, and 1.4-1.5 / 23.1-23.5 / 156-164 s before
+the bit-identical speedups of sessions 6 and 7); over seeds 1-12, median iterations 10 669.5 / 40 400.5 /
+103 914.5 and times 1.0 / 11.1 / 124 s (time ~ N^1.74 on both steps; iterations ~ N^0.82, cost per
+iteration ~ N^0.94). Intermediate stages stopped at a looser
 residual cost more in all (N = 1000, seeds 1-12, median iterations: ``STAGE_FORCE_TOL`` 0.1 10 670, 0.3
 30 013, 1.0 35 670), as do a first stage at 1e8 Pa (10 842) and stages a factor sqrt(10) apart
 (12 857). Where the
@@ -83,20 +84,31 @@ region finishes early; four independent 1000-grain packs relaxed by one L-BFGS t
 iterations as the slowest of them alone (17 875 against 7 526 / 5 639 / 16 527 / 10 388), so L-BFGS
 does not serialise independent relaxations; a contact-graph Laplacian preconditioner, a per-grain
 diagonal one, the factorised Hessian (``lbfgs+hessian``), memory 3-20, finer or coarser stage steps,
-relaxing the decompression at fixed volume and a quasi-static decompression all leave the count within
-the scatter or raise it. This is consistent with the slow coarsening reported for athermal jammed soft
-spheres relaxing from a quench (Chacko, Sollich & Fielding 2019, Phys. Rev. Lett. 123, 108001;
-arXiv:1903.00991): intermittent hot spots of non-affine motion, joined by long-ranged elastic swirls,
-whose correlation length grows slowly — the relaxation ends when it spans the box, so larger boxes take
-more steps. The decompressed pack flows plastically while it compacts: N = 4000, one final stage of
-24 275 iterations, phi and the cell's deviatoric strain (5.3e-4 -> 7.6e-4) change throughout and the
-grains move 0.019 / 0.010 / 0.005 d (rms, non-affine) over successive 5000 iterations, 25-100 mean overlaps.
-Relaxing with an isotropic cell first and freeing the shape afterwards costs more (N = 1000, 8 starts:
-median 14 701 iterations in all, of which 2 547-12 486 free the shape, against 10 378 with the full cell
-from the start), and a Newton step on the
-full cell from the isotropically balanced state removes the deviatoric stress (1.2e-2-4.4e-2 ->
-7.5e-4-4.5e-3) only by opening contacts (force residual 0.11-0.77 after 7-8 steps, 4 starts). ``auto`` overshoots only from an unbalanced
-start, so relaxed starts (load–unload steps, re-relaxation after a strain) keep their history.
+relaxing the decompression at fixed volume and a quasi-static decompression all leave the count within the
+scatter or raise it. The decompression itself, not unfinished compaction, is what costs: from a pack first
+relaxed at 1 MPa to 1e-7 (N = 1000, seed 1) the 100 kPa stage still took 10 869 iterations after the affine
+pre-step, and 1 466 / 1 659 / 5 663 / 6 951 after decompressions by 5 % / 20 % / 2x / 5x (the first two about
+the length of the final linear tail); 10, 30 or 100 geometric sub-steps cost 6 933-23 940 in all. The
+network-keeping pre-step that Hertz's homogeneity suggests fails for a hyperstatic pack (Z > 6): the
+least-squares displacement that would scale every overlap by (p_next/p_now)^(2/3) (Gauss–Newton Hessian; the
+equilibrium of a fixed contact geometry under Hertz's homogeneous law) leaves the overlaps at 0.40-1.94 of
+that target (10-90 %) and opens 22 % of the contacts (affine: 38 %), and the stage then took 10 533
+iterations; the full Hessian's tangent answers an isotropic pressure step with an anisotropic cell strain
+(soft shear modes). Starts stratified on a grid (no long-wavelength density fluctuations: medians 11 306 /
+37 340 iterations at N = 1000 / 4000, seeds 1-6) and the step cap ``LBFGS_MAX_STEP`` (0.03 / 0.3: medians
+12 059 / 9 950 at N = 1000, seeds 1-12, against 10 670) stay within the scatter too. This is consistent with
+the slow coarsening reported for athermal jammed soft spheres relaxing from a quench (Chacko, Sollich &
+Fielding 2019, Phys. Rev. Lett. 123, 108001; arXiv:1903.00991): intermittent hot spots of non-affine motion,
+joined by long-ranged elastic swirls, whose correlation length grows slowly — the relaxation ends when it
+spans the box, so larger boxes take more steps. The decompressed pack flows plastically while it compacts: N =
+4000, one final stage of 24 275 iterations, phi and the cell's deviatoric strain (5.3e-4 -> 7.6e-4) change
+throughout and the grains move 0.019 / 0.010 / 0.005 d (rms, non-affine) over successive 5000 iterations,
+25-100 mean overlaps. Relaxing with an isotropic cell first and freeing the shape afterwards costs more (N =
+1000, 8 starts: median 14 701 iterations in all, of which 2 547-12 486 free the shape, against 10 378 with the
+full cell from the start), and a Newton step on the full cell from the isotropically balanced state removes
+the deviatoric stress (1.2e-2-4.4e-2 -> 7.5e-4-4.5e-3) only by opening contacts (force residual 0.11-0.77
+after 7-8 steps, 4 starts). ``auto`` overshoots only from an unbalanced start, so relaxed starts (load–unload
+steps, re-relaxation after a strain) keep their history.
 
 Convergence (both required): residual = max |net force| over non-rattler grains / mean contact force
 <= force_tol, and pressure_residual = max(|p - p_t|, max_m |(sigma - sigma_t):B_m|) / p_t <=
@@ -507,20 +519,22 @@ class _System:
                          material=template.material.copy(), grains=self.grains, rotations=template.rotations)
 
 
-#: smallest default iteration budget of :func:`compress`
-MAX_ITERATIONS_MIN = 200_000
-#: default budget per grain: the iteration count of a random start to force_tol 1e-8 grows about
-#: linearly with N (benchmarks/pack_relax.py, glass at 100 kPa, largest of seeds 1-3: 20 203 at
-#: N = 1000, 54 292 at 4000, 122 022 at 16 000, i.e. 20.2 N, 13.6 N, 7.6 N); 20 N keeps a 2.6x margin at
-#: 16 000 grains, and MAX_ITERATIONS_MIN covers the small packs
-MAX_ITERATIONS_PER_GRAIN = 20
+#: smallest default iteration budget of :func:`compress`: over seeds 1-12 of benchmarks/pack_relax.py
+#: (glass at 100 kPa, force_tol 1e-8) the largest count at N = 4000 is 133 930 (seed 2), so 300 000 keeps a
+#: 2.2x margin where MAX_ITERATIONS_PER_GRAIN N does not reach it
+MAX_ITERATIONS_MIN = 300_000
+#: default budget per grain: the iteration count of a random start grows with N and scatters ~8x between
+#: starts (same benchmark, largest of seeds 1-12: 24 139 at N = 1000, 133 930 at 4000, 206 407 at 16 000,
+#: i.e. 24.1 N, 33.5 N, 12.9 N; medians 10 669.5 / 40 400.5 / 103 914.5); 30 N keeps a 2.3x margin at
+#: 16 000 grains. A run that reaches the budget stops with converged=False and says so.
+MAX_ITERATIONS_PER_GRAIN = 30
 
 
 def default_max_iterations(n: int) -> int:
     """The default iteration budget of :func:`compress` for ``n`` grains (steps [-]).
 
     >>> default_max_iterations(1000), default_max_iterations(20_000)
-    (200000, 400000)
+    (300000, 600000)
     """
     return max(MAX_ITERATIONS_MIN, MAX_ITERATIONS_PER_GRAIN * int(n))
 
@@ -602,7 +616,7 @@ def compress(
     max_iterations : int or None
         Largest number of first-order + Newton steps, >= 1. None = ``default_max_iterations(N)``,
         max(``MAX_ITERATIONS_MIN``, ``MAX_ITERATIONS_PER_GRAIN`` N): the steps a random start needs
-        grow about linearly with N.
+        grow with N (~N^0.8) and scatter ~8x between starts.
     tangential : bool
         Mindlin tangential springs (frictional protocol only; the frictionless energy has none).
     method : {"auto", "lbfgs", "lbfgs+newton", "lbfgs+hessian", "fire+newton", "fire"}

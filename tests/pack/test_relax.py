@@ -262,7 +262,7 @@ def test_spatial_order_is_a_permutation():
 
 def test_default_iteration_budget_grows_with_the_pack():
     """The default budget is max(MAX_ITERATIONS_MIN, MAX_ITERATIONS_PER_GRAIN N): the steps a random start
-    needs grow about linearly with N (pack.relax, MAX_ITERATIONS_PER_GRAIN)."""
+    needs grow with N and scatter between starts (pack.relax, MAX_ITERATIONS_PER_GRAIN)."""
     from pack.relax import MAX_ITERATIONS_MIN, MAX_ITERATIONS_PER_GRAIN, default_max_iterations
 
     assert default_max_iterations(2) == MAX_ITERATIONS_MIN

@@ -96,7 +96,11 @@ that target (10-90 %) and opens 22 % of the contacts (affine: 38 %), and the sta
 iterations; the full Hessian's tangent answers an isotropic pressure step with an anisotropic cell strain
 (soft shear modes). Starts stratified on a grid (no long-wavelength density fluctuations: medians 11 306 /
 37 340 iterations at N = 1000 / 4000, seeds 1-6) and the step cap ``LBFGS_MAX_STEP`` (0.03 / 0.3: medians
-12 059 / 9 950 at N = 1000, seeds 1-12, against 10 670) stay within the scatter too. This is consistent with
+12 059 / 9 950 at N = 1000, seeds 1-12, against 10 670) stay within the scatter too. Nor is the creep a slow
+propagation of the elastic response: preconditioning the whole final stage with the factorised Gauss–Newton
+Hessian (refreshed every 200 steps; it gives the network's linear response in one solve) made it 2-6x longer
+(N = 1000, 4 pre-states: 13 211 / 26 849 / 58 807 / 79 420 iterations against 5 897 / 6 999 / 10 307 / 16 307;
+N = 4000: 54 052 iterations and still at residual 1.0 after 1200 s, against 24 275). This is consistent with
 the slow coarsening reported for athermal jammed soft spheres relaxing from a quench (Chacko, Sollich &
 Fielding 2019, Phys. Rev. Lett. 123, 108001; arXiv:1903.00991): intermittent hot spots of non-affine motion,
 joined by long-ranged elastic swirls, whose correlation length grows slowly — the relaxation ends when it

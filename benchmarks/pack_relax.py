@@ -10,10 +10,9 @@ With ``--seeds 1 2 3`` every N runs from each seed's random start, and the expon
 median time per N: the iteration count of one run scatters by up to ~8x with the start (the order of
 the final rearrangements is chaotic), so one seed says little about the growth. ``--from-json A.json
 B.json`` runs nothing: it pools the runs of earlier outputs (e.g. seeds 1-6 and 7-12 run apart) and
-prints their summary. The machine it runs on
-may be shared: ``wall_time_s`` is wall-clock, ``cpu_time_s`` the process CPU time summed over its
-threads (the force loop runs on ``threads`` numba threads, whose waits count too, so it exceeds the
-wall time). One JSON line per finished run goes to stderr as progress.
+prints their summary. The machine it runs on may be shared: ``wall_time_s`` is wall-clock,
+``cpu_time_s`` the process CPU time summed over its threads (the force loop runs on ``threads`` numba
+threads, whose waits count too, so it exceeds the wall time). One JSON line per finished run goes to stderr as progress.
 
     python benchmarks/pack_relax.py [--sizes 1000 4000 16000] [--seeds 1 2 3] [--compare-n 1000] [--no-compare]
     python benchmarks/pack_relax.py --from-json first.json second.json

@@ -19,6 +19,9 @@ of the habits of Waite et al. (2009), Rev. Geophys. 47, RG4003, Sec. 3.1:
   hydrate's strength (Jung & Santamarina 2011, Geochem. Geophys. Geosyst. 12, Q08003: nominal pull-out
   strength 0.15 +- 0.03 MPa for hydrate on mineral surfaces; the same value is used in shear, an assumption).
 
+:func:`apply_habit` puts a habit in a relaxed frame; the habit study below and the scene effect ``hydrate``
+(:func:`validation.pipeline.run_pack_case`, in each of a scene's frictional packs) share it.
+
 Dissociation: the hydrate goes (grains removed, bonds dissolved, the pore fill becomes water), the pore
 pressure rises by Delta u (p' -> p' - Delta u), optionally the sediment grains take a thermal strain
 (dissociation is endothermic; seed 000), and the frame is re-relaxed with friction at the new effective
@@ -42,9 +45,9 @@ import numpy as np
 import emt
 from emt import Grain
 
-__all__ = ["HABITS", "HabitSpec", "FrameResult", "HabitRow", "HabitStudyResult", "prepare_frame", "fill_pores",
-           "cement", "dissociate", "remove_hydrate", "habit_study", "habit_studies", "format_rows",
-           "hydrate_saturation", "habit_tables", "HabitTablesResult", "WATER_BULK_MODULUS", "WATER_DENSITY",
+__all__ = ["HABITS", "HabitSpec", "FrameResult", "HabitResult", "HabitRow", "HabitStudyResult", "prepare_frame",
+           "fill_pores", "cement", "apply_habit", "dissociate", "remove_hydrate", "habit_study", "habit_studies",
+           "format_rows", "hydrate_saturation", "habit_tables", "HabitTablesResult", "WATER_BULK_MODULUS", "WATER_DENSITY",
            "HYDRATE_STRENGTH", "MALLIK_P_SPEED", "SEDIMENT", "HYDRATE"]
 
 #: Hydrate habits of the study (module docstring).
@@ -82,6 +85,8 @@ class HabitSpec:
         Seed of the frame's random start.
     force_tol : float or None
         Relaxation tolerance [-]; None: the frictional protocol's default.
+    max_iterations : int or None
+        Iteration cap of each relaxation [-], >= 1; None: the engine's budget (``pack.compress``).
     fluid_bulk, fluid_density : float
         Pore water K [Pa] and density [kg/m^3].
     tensile_strength, shear_strength : float
@@ -106,6 +111,7 @@ class HabitSpec:
     friction: float = 0.3
     seed: int = 1
     force_tol: float | None = None
+    max_iterations: int | None = None
     fluid_bulk: float = WATER_BULK_MODULUS
     fluid_density: float = WATER_DENSITY
     tensile_strength: float = HYDRATE_STRENGTH
@@ -127,6 +133,7 @@ class HabitSpec:
         check("pore_pressure_rise", 0.0 <= self.pore_pressure_rise < self.effective_pressure,
               "[0, effective_pressure) [Pa]")
         check("friction", np.isfinite(self.friction) and self.friction >= 0, "[0, inf)")
+        check("max_iterations", self.max_iterations is None or int(self.max_iterations) >= 1, "[1, inf) or None")
         check("min_hydrate_radius", 0 < self.min_hydrate_radius <= 1, "(0, 1]")
         check("growth_strain", 0 <= self.growth_strain < 0.1, "[0, 0.1)")
         check("thermal_strain", -0.01 < self.thermal_strain < 0.01, "(-0.01, 0.01)")
@@ -163,7 +170,7 @@ def _relax(state, pressure: float, spec: HabitSpec):
     import pack
 
     return pack.compress(state, grains=state.grains, pressure=float(pressure), protocol="frictional",
-                         friction=spec.friction, force_tol=spec.force_tol)
+                         friction=spec.friction, force_tol=spec.force_tol, max_iterations=spec.max_iterations)
 
 
 def prepare_frame(spec: HabitSpec) -> FrameResult:
@@ -278,6 +285,98 @@ def cement(state, saturation: float, scheme: str, spec: HabitSpec):
     bond = pack.BondSpec(spec.hydrate, spec.tensile_strength, spec.shear_strength)
     return pack.form_bonds(state, bond, (1.0 - state.solid_fraction) * saturation, scheme=scheme,
                            friction=spec.friction)
+
+
+@dataclass(frozen=True)
+class HabitResult:
+    """A relaxed frictional frame with hydrate of one habit (:func:`apply_habit`).
+
+    Attributes
+    ----------
+    state : pack.PackState
+        The hydrate-bearing pack (pore-filling hydrate or S_h = 0: the frame itself, not re-relaxed).
+    habit : str
+        :data:`HABITS`.
+    saturation : float
+        Requested S_h [-].
+    saturation_measured : float
+        S_h of ``state`` [-] (:func:`hydrate_saturation` with the cement; pore-filling: the requested S_h, which
+        is in the pore fluid, not in the pack).
+    cement_fraction : float
+        Cement volume over the cell volume [-] (cementing, coating; else 0).
+    hydrate_grains, bonds : int
+        Load-bearing hydrate spheres; intact cement bonds after the re-relaxation.
+    relaxation : pack.CompressResult or None
+        The re-relaxation at p' with friction; None when nothing was relaxed.
+    """
+
+    state: object = dataclasses.field(repr=False, compare=False)
+    habit: str = "pore-filling"
+    saturation: float = 0.0
+    saturation_measured: float = 0.0
+    cement_fraction: float = 0.0
+    hydrate_grains: int = 0
+    bonds: int = 0
+    relaxation: object = dataclasses.field(default=None, repr=False, compare=False)
+
+    @property
+    def converged(self) -> bool:
+        """The re-relaxation converged (True when nothing was relaxed)."""
+        return self.relaxation is None or bool(self.relaxation.converged)
+
+
+def apply_habit(frame_state, habit: str, saturation: float, spec: HabitSpec) -> HabitResult:
+    """Hydrate of ``habit`` at S_h = ``saturation`` [-] in a relaxed frictional frame, re-relaxed at p' (module
+    docstring).
+
+    * pore-filling, or S_h = 0: the frame is returned as it is (the hydrate is in the pore fluid; its drained
+      K, G are the frame's);
+    * load-bearing: :func:`fill_pores`, then relaxed at ``spec.effective_pressure`` with ``spec.friction``;
+    * cementing / coating: :func:`cement` with cement fraction f_c = (1 - phi) S_h (contact / coating scheme),
+      then relaxed likewise.
+
+    Parameters
+    ----------
+    frame_state : pack.PackState
+        A frame relaxed with friction at ``spec.effective_pressure`` (sediment grains, material 0).
+    habit : {"pore-filling", "load-bearing", "cementing", "coating"}
+        :data:`HABITS`.
+    saturation : float
+        S_h, hydrate volume over the frame's pore volume [-], in [0, 1) (load-bearing: up to what the pores
+        hold, :func:`fill_pores`; cementing and coating: up to the contact-cement fits, :func:`cement`).
+    spec : HabitSpec
+        p' [Pa], friction [-], relaxation knobs, hydrate material and bond strengths [Pa].
+
+    Returns
+    -------
+    HabitResult
+
+    Examples
+    --------
+    >>> apply_habit(None, "veins", 0.1, HabitSpec())
+    Traceback (most recent call last):
+    ...
+    ValueError: habit = 'veins' is outside the allowed set ('pore-filling', 'load-bearing', 'cementing', 'coating')
+    >>> apply_habit(None, "cementing", 1.2, HabitSpec())
+    Traceback (most recent call last):
+    ...
+    ValueError: saturation = 1.2 is outside the allowed range [0, 1) [-]
+    """
+    if habit not in HABITS:
+        raise ValueError(f"habit = {habit!r} is outside the allowed set {HABITS}")
+    sh = float(saturation)
+    if not 0.0 <= sh < 1.0:
+        raise ValueError(f"saturation = {saturation!r} is outside the allowed range [0, 1) [-]")
+    if sh == 0 or habit == "pore-filling":
+        return HabitResult(frame_state, habit, sh, sh)
+    if habit == "load-bearing":
+        r = _relax(fill_pores(frame_state, sh, spec), spec.effective_pressure, spec)
+        n_h = int(np.count_nonzero(np.asarray(r.state.material) == HYDRATE))
+        return HabitResult(r.state, habit, sh, hydrate_saturation(r.state), 0.0, n_h, 0, r)
+    fc = (1.0 - frame_state.solid_fraction) * sh
+    r = _relax(cement(frame_state, sh, "contact" if habit == "cementing" else "coating", spec),
+               spec.effective_pressure, spec)
+    return HabitResult(r.state, habit, sh, hydrate_saturation(r.state, fc), fc, 0, int(r.state.bonds.intact_count), r)
 
 
 def dissociate(state, spec: HabitSpec):
@@ -472,23 +571,21 @@ class _Before:
     bonds: int
     bond_coordination: float
     converged: bool
+    saturation_measured: float
 
 
 def _before(habit: str, sh: float, spec: HabitSpec, frame, frame_measured: _Measured) -> _Before:
-    """The frame with hydrate of ``habit`` at S_h (module docstring), relaxed at p' and measured."""
-    if sh == 0 or habit == "pore-filling":
-        return _Before(frame_measured, frame, 0.0, 0, 0, 0.0, True)
-    if habit == "load-bearing":
-        r = _relax(fill_pores(frame, sh, spec), spec.effective_pressure, spec)
-        n_h = int(np.count_nonzero(np.asarray(r.state.material) == HYDRATE))
-        return _Before(_measure(r.state), r.state, 0.0, n_h, 0, 0.0, bool(r.converged))
-    fc = (1.0 - frame.solid_fraction) * sh
-    r = _relax(cement(frame, sh, "contact" if habit == "cementing" else "coating", spec), spec.effective_pressure,
-               spec)
-    n_b = int(r.state.bonds.intact_count)
-    meas = _measure(r.state)
-    meas = dataclasses.replace(meas, solid_fraction=meas.solid_fraction + fc)
-    return _Before(meas, r.state, fc, 0, n_b, 2.0 * n_b / r.state.n, bool(r.converged))
+    """The frame with hydrate of ``habit`` at S_h (:func:`apply_habit`), measured (the frame's own measurement
+    when it is unchanged; cement volume counted in the solid fraction)."""
+    h = apply_habit(frame, habit, sh, spec)
+    if h.relaxation is None:
+        meas = frame_measured
+    else:
+        meas = _measure(h.state)
+        meas = dataclasses.replace(meas, solid_fraction=meas.solid_fraction + h.cement_fraction)
+    bond_z = 2.0 * h.bonds / h.state.n if h.bonds else 0.0
+    return _Before(meas, h.state, h.cement_fraction, h.hydrate_grains, h.bonds, bond_z, h.converged,
+                   h.saturation_measured)
 
 
 def _row(habit: str, sh: float, spec: HabitSpec, shared: _Shared) -> HabitRow:
@@ -498,7 +595,7 @@ def _row(habit: str, sh: float, spec: HabitSpec, shared: _Shared) -> HabitRow:
     if habit == "load-bearing" and sh > 0:
         d = dissociate(b.state, spec)
         after, after_ok = _measure(d.state), bool(d.converged)
-    s_meas = hydrate_saturation(b.state, b.cement_fraction) if habit != "pore-filling" else float(sh)
+    s_meas = b.saturation_measured
     k_sat, vp, vs = _saturated(meas.bulk, meas.shear, habit, meas.frame_solid_fraction, sh, spec)
     k_sat_d, vp_d, vs_d = _saturated(after.bulk, after.shear, habit, after.frame_solid_fraction, 0.0, spec)
     ek, eg, eks = _emt(habit, sh, spec.effective_pressure, shared.measured, b.bond_coordination, spec)

@@ -151,8 +151,8 @@ def _cases(base, spec: LaboratorySpec, grain, pressures, grading, force_tol):
     """Pack cases of one material: ``base`` (any pipeline PackCase) with every input that matters replaced."""
     from validation.scenes import ModuliOptions, PackOptions
 
-    po = PackOptions(tangential=True, friction=float(spec.friction), hydrate_fraction=None, pressure_shift=0.0,
-                     force_tol=force_tol, max_iterations=None)
+    po = PackOptions(tangential=True, friction=float(spec.friction), hydrate_habit=None, hydrate_saturation=None,
+                     pressure_shift=0.0, force_tol=force_tol, max_iterations=None)
     mo = ModuliOptions(method="linear-response", tangential=True, geometric_stiffness=True, strain=1e-7)
     diameters = (grading[0][0], grading[-1][0]) if grading else GLASS_DIAMETERS
     return [dataclasses.replace(base, grain=(grain.shear_modulus, grain.poisson_ratio, grain.density, grain.name),

@@ -125,7 +125,10 @@ def code_version(packages=("emt", "pack", "fem")) -> str:
         for f in sorted((root / pkg).rglob("*.py")):
             h.update(str(f.relative_to(root)).encode())
             h.update(f.read_bytes())
-    for obj in (PackCase, PackCaseResult, run_pack_case, _snapshot):
+    from validation import hydrate
+
+    for obj in (PackCase, PackCaseResult, run_pack_case, _snapshot, _with_hydrate, hydrate.HabitSpec,
+                hydrate.apply_habit, hydrate.fill_pores, hydrate.cement, hydrate._relax, hydrate.hydrate_saturation):
         h.update(inspect.getsource(obj).encode())
     return h.hexdigest()[:16]
 
@@ -268,6 +271,10 @@ class PackCaseResult:
 
     ``status``: "ok", "not-converged" (kept and reported), "failed" or "unavailable" (kernel missing).
     Pressures and moduli [Pa]; ``stiffness`` 6x6 Voigt [Pa]; ``times`` per sub-stage [s].
+    ``hydrate_saturation``: the measured S_h [-] of the hydrate-bearing pack (effect 'hydrate',
+    :func:`validation.hydrate.hydrate_saturation`; pore-filling: the requested S_h, which is in the pore fluid);
+    None without the effect. With the effect, every number describes the hydrate-bearing pack (its solid
+    fraction counts hydrate grains and cement; ``iterations`` adds the re-relaxation's).
     """
 
     protocol: str
@@ -291,6 +298,7 @@ class PackCaseResult:
     stiffness: tuple = ()
     dof_per_grain: int = 0
     n: int = 0
+    hydrate_saturation: float | None = None
     snapshot: dict = field(default_factory=dict, repr=False)
     times: dict = field(default_factory=dict, compare=False, repr=False)
 
@@ -352,46 +360,56 @@ def run_pack_case(case: PackCase) -> PackCaseResult:
         if case.kind == "random":
             sizes = (dict(grading=case.grading) if case.grading else
                      dict(diameters=case.diameters, distribution=case.distribution))
-            if po["hydrate_fraction"] is not None:
-                state = pack.random_pack(n=case.n, **sizes, seed=case.seed, grains=(grain, emt.HYDRATE),
-                                         material_fractions=(1 - po["hydrate_fraction"], po["hydrate_fraction"]))
-            else:
-                state = pack.random_pack(n=case.n, **sizes, seed=case.seed)
+            state = pack.random_pack(n=case.n, **sizes, seed=case.seed)
         else:
             c = case.lattice_cells
             state = pack.lattice(case.lattice, cells=(c, c, c), diameter=case.diameters[0])
         times["generate"] = time.perf_counter() - t
 
         t = time.perf_counter()
-        grains = grain if po["hydrate_fraction"] is None else (grain, emt.HYDRATE)
         friction = po["friction"] if case.protocol == "frictional" else None
         target = case.pressure + po["pressure_shift"]
-        comp = pack.compress(state, grains=grains, pressure=target, protocol=case.protocol, friction=friction,
+        comp = pack.compress(state, grains=grain, pressure=target, protocol=case.protocol, friction=friction,
                              force_tol=po["force_tol"], max_iterations=po["max_iterations"])
         times["compress"] = time.perf_counter() - t
-        out = dict(
-            base,
-            converged=bool(comp.converged),
-            achieved_pressure=float(comp.pressure),
-            solid_fraction=float(comp.solid_fraction),
-            residual=float(comp.residual),
-            iterations=int(comp.iterations),
-            n=int(comp.state.n),
-            dof_per_grain=6 if case.protocol == "frictional" else 3,
-        )
         status = "ok" if comp.converged else "not-converged"
         message = "" if comp.converged else f"compress did not converge: {comp.message}"
+        relaxed, iterations, extra = comp, int(comp.iterations), {}
+        if po["hydrate_habit"] is not None:
+            t = time.perf_counter()
+            hyd = _with_hydrate(comp.state, po, grain, target)
+            times["hydrate"] = time.perf_counter() - t
+            extra = {"hydrate_saturation": float(hyd.saturation_measured)}
+            if hyd.relaxation is not None:
+                relaxed, iterations = hyd.relaxation, iterations + int(hyd.relaxation.iterations)
+                if not hyd.converged:
+                    status = "not-converged"
+                    message = ((message + "; ") if message else "") + \
+                        f"relaxation with {po['hydrate_habit']} hydrate did not converge: {hyd.relaxation.message}"
+            extra["solid_fraction"] = float(relaxed.solid_fraction) + float(hyd.cement_fraction)
+        out = dict(
+            base,
+            converged=bool(comp.converged) and bool(relaxed.converged),
+            achieved_pressure=float(relaxed.pressure),
+            solid_fraction=float(relaxed.solid_fraction),
+            residual=float(relaxed.residual),
+            iterations=iterations,
+            n=int(relaxed.state.n),
+            dof_per_grain=6 if case.protocol == "frictional" else 3,
+        )
+        out.update(extra)
+        state = relaxed.state
 
         t = time.perf_counter()
-        net = pack.contact_network(comp.state)  # the rattler rule of the pack's contact law
+        net = pack.contact_network(state)  # the rattler rule of the pack's contact law
         out.update(coordination=float(net.coordination), coordination_std=float(net.coordination_std),
                    rattler_fraction=float(net.rattler_fraction))
-        out["snapshot"] = _snapshot(comp.state, net)
+        out["snapshot"] = _snapshot(state, net)
         times["network"] = time.perf_counter() - t
 
         t = time.perf_counter()
         # a frictional pack's strain probe slides at its own cone (pack.moduli's default for the state)
-        m = pack.moduli(comp.state, method=mo["method"], tangential=mo["tangential"], strain=mo["strain"],
+        m = pack.moduli(state, method=mo["method"], tangential=mo["tangential"], strain=mo["strain"],
                         geometric_stiffness=mo["geometric_stiffness"])
         C = np.asarray(m.stiffness, dtype=float)
         out.update(bulk=float(m.bulk), shear=float(m.shear), stiffness=tuple(map(tuple, C.tolist())),
@@ -405,6 +423,19 @@ def run_pack_case(case: PackCase) -> PackCaseResult:
     except Exception as exc:
         return PackCaseResult(**base, status="failed", message=f"{type(exc).__name__}: {exc}", times=times)
 
+
+
+def _with_hydrate(frame_state, pack_options: dict, grain, pressure: float):
+    """The relaxed frictional frame with hydrate of the scene's habit and S_h, re-relaxed at ``pressure`` [Pa]
+    with the frame's friction and relaxation knobs (:func:`validation.hydrate.apply_habit`, the code path of
+    the habit study). Returns a :class:`validation.hydrate.HabitResult`."""
+    from validation.hydrate import HabitSpec, apply_habit
+
+    po = pack_options
+    spec = HabitSpec(n=int(frame_state.n), effective_pressure=float(pressure), pore_pressure_rise=0.0,
+                     friction=float(po["friction"]), force_tol=po["force_tol"], max_iterations=po["max_iterations"],
+                     sediment=grain)
+    return apply_habit(frame_state, po["hydrate_habit"], po["hydrate_saturation"], spec)
 
 
 def _snapshot(state, net) -> dict:

@@ -54,6 +54,7 @@ __all__ = [
     "ColumnOptions",
     "StrainOptions",
     "EFFECTS",
+    "HYDRATE_HABITS",
     "load_scene",
     "parse_scene",
     "resolve_effects",
@@ -83,6 +84,12 @@ MODULI_METHODS = ("linear-response", "strain-probe")
 MODULI_MODELS = ("prestressed", "spring-network")
 STRAIN_STARTS = ("prepared", "demobilised")
 """Start states of the cyclic shear of effect 'strain_dependence' (validation.strain)."""
+HYDRATE_HABITS = ("pore-filling", "load-bearing", "cementing", "coating")
+"""Hydrate habits of effect 'hydrate' (the same tuple as ``emt.HYDRATE_HABITS`` and ``validation.hydrate.HABITS``;
+Waite et al. 2009, Rev. Geophys. 47, RG4003, Sec. 3.1)."""
+MAX_HYDRATE_SATURATION = 0.6
+"""Largest hydrate saturation S_h [-] a scene may ask for: the top of the field range the report reads the
+habits against (Mallik 2L-38, ``validation.hydrate.MALLIK_P_SPEED``) and of ``preset.hydrate_saturations``."""
 STANDARD_GRAVITY = 9.80665
 """Standard acceleration of gravity [m/s^2] (CGPM 1901)."""
 WATER_DENSITY = 1000.0
@@ -185,7 +192,8 @@ SCHEMA: dict[str, dict[str, _Key]] = {
         "water_table": _Key("float", None, _rng(-INF, INF), "Depth of the water table below the top (effect 'pore_pressure'); > height means dry", "m"),
         "suction": _Key("float", None, _rng(0, 1e9, True), "Matric suction s (effect 'suction')", "Pa"),
         "saturation": _Key("float", None, _rng(0, 1, True, True), "Degree of saturation S_r weighting suction (effect 'suction')"),
-        "hydrate_fraction": _Key("float", None, _rng(0, 1, True, False), "Fraction of grains that are hydrate (effect 'hydrate')"),
+        "hydrate_habit": _Key("str", None, _choice(*HYDRATE_HABITS), "Habit of the hydrate put in the scene's relaxed frictional packs (effect 'hydrate'; validation.hydrate.apply_habit)"),
+        "hydrate_saturation": _Key("float", None, _rng(0, MAX_HYDRATE_SATURATION, True, True), "Hydrate saturation S_h: hydrate volume over the frame's pore volume (effect 'hydrate')"),
         "strain_start": _Key("str", None, _choice(*STRAIN_STARTS), "Start of the cyclic shear (effect 'strain_dependence'): 'prepared' = the scene's frictional packs as compressed (friction mobilised); 'demobilised' = its frictionless packs with the scene's friction switched on and no spring loaded (Combe & Roux 2000)"),
         "bedrock_shear_speed": _Key("float", None, _rng(0, 1e5), "Shear-wave speed of the elastic half-space under the site (effect 'strain_dependence'; default 760)", "m/s"),
         "bedrock_density": _Key("float", None, _rng(0, 1e5), "Density of the half-space (effect 'strain_dependence'; default 2243.4 = 22 kN/m^3 / g)", "kg/m^3"),
@@ -214,7 +222,7 @@ _EFFECT_PARAMS = {
     "friction": ("friction",),
     "pore_pressure": ("water_table",),
     "suction": ("suction", "saturation"),
-    "hydrate": ("hydrate_fraction",),
+    "hydrate": ("hydrate_habit", "hydrate_saturation"),
     "strain_dependence": ("strain_start",),
 }
 _EFFECT_DEFAULTS = {
@@ -374,7 +382,8 @@ class EffectsSpec:
     water_table: float | None
     suction: float | None
     saturation: float | None
-    hydrate_fraction: float | None
+    hydrate_habit: str | None
+    hydrate_saturation: float | None
     strain_start: str | None = None
     bedrock_shear_speed: float | None = None
     bedrock_density: float | None = None
@@ -538,6 +547,12 @@ def parse_scene(data: dict, source: str = "<dict>") -> Scene:
                 if effect not in enabled and e[k] is not None and _ok(e[k]):
                     errors.append(f"effects.{k} = {e[k]!r} is invalid; allowed only when {effect!r} is in "
                                   "effects.enabled (an effect that is off takes no parameters)")
+        if "hydrate" in enabled and _ok(p["protocols"]) and list(p["protocols"]) != ["frictional"]:
+            _fail(errors, "pack.protocols", p["protocols"], "['frictional'] with effect 'hydrate' (the habits are put "
+                  "in a relaxed frictional frame, validation.hydrate.apply_habit)")
+        if "hydrate" in enabled and "strain_dependence" in enabled:
+            _fail(errors, "effects.enabled", enabled, "'hydrate' or 'strain_dependence', not both (the cyclic shear "
+                  "runs on hydrate-free packs)")
         if "strain_dependence" in enabled and "friction" not in enabled:
             _fail(errors, "effects.enabled", enabled, "'strain_dependence' needs 'friction' (Coulomb sliding in "
                   "the cyclic shear)")
@@ -648,8 +663,11 @@ class PackOptions:
         Mindlin tangential springs and grain rotations (6 dof per grain) or central forces only (3).
     friction : float or None
         Coulomb friction coefficient for the 'frictional' protocol [-]; None: no sliding law at all.
-    hydrate_fraction : float or None
-        Number fraction of grains made of hydrate [-]; None: single-material pack (no second material).
+    hydrate_habit : str or None
+        Habit of the hydrate put in the relaxed frictional pack (:data:`HYDRATE_HABITS`,
+        :func:`validation.hydrate.apply_habit`); None: no hydrate.
+    hydrate_saturation : float or None
+        Hydrate saturation S_h of that pack, hydrate volume over its pore volume [-], in [0, 0.6]; None: no hydrate.
     pressure_shift : float
         Added to every confining pressure to get the effective (intergranular) pressure the pack is
         compressed to [Pa]: S_r s from Bishop's effective stress (S4 eq. 38); 0 without suction.
@@ -659,7 +677,8 @@ class PackOptions:
 
     tangential: bool
     friction: float | None
-    hydrate_fraction: float | None
+    hydrate_habit: str | None
+    hydrate_saturation: float | None
     pressure_shift: float
     force_tol: float
     max_iterations: int | None
@@ -803,7 +822,8 @@ def resolve_effects(scene: Scene) -> Options:
         pack=PackOptions(
             tangential="tangential" in e,
             friction=e.friction if "friction" in e else None,
-            hydrate_fraction=e.hydrate_fraction if "hydrate" in e else None,
+            hydrate_habit=e.hydrate_habit if "hydrate" in e else None,
+            hydrate_saturation=e.hydrate_saturation if "hydrate" in e else None,
             pressure_shift=suction_stress,
             force_tol=pr.force_tol,
             max_iterations=pr.max_iterations,

@@ -184,23 +184,20 @@ class StrainResult:
 
 
 def start_state(scene, options, protocol: str, pressure: float):
-    """The scene's pack of ``protocol`` at ``pressure`` [Pa] (first seed), compressed as its pack cases are.
+    """The scene's pack of ``protocol`` at ``pressure`` [Pa] (first seed), compressed as its pack cases are
+    (a scene with this stage has no hydrate: :mod:`validation.scenes` refuses 'hydrate' with it).
 
     Returns the :class:`pack.CompressResult`."""
-    import emt
     import pack
 
     sp, po = scene.pack, options.pack
-    grain = scene.grains.grain()
-    mats = (grain,) if po.hydrate_fraction is None else (grain, emt.HYDRATE)
+    mats = (scene.grains.grain(),)
     if sp.kind == "lattice":
         c = sp.lattice_cells
         state = pack.lattice(sp.lattice, cells=(c, c, c), diameter=sp.diameters[0])
     else:
         sizes = dict(grading=sp.grading) if sp.grading else dict(diameters=tuple(sp.diameters),
                                                                  distribution=sp.distribution)
-        if po.hydrate_fraction is not None:
-            sizes |= dict(grains=mats, material_fractions=(1 - po.hydrate_fraction, po.hydrate_fraction))
         state = pack.random_pack(n=scene.preset.pack_size, **sizes, seed=sp.seeds[0])
     return pack.compress(state, grains=mats, pressure=pressure + po.pressure_shift, protocol=protocol,
                          friction=po.friction if protocol == "frictional" else None, force_tol=po.force_tol,

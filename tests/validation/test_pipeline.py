@@ -204,13 +204,96 @@ def test_gravity_off_runs_no_newton_solve(tiny_results, tiny_scene):
     assert _column(results, tiny_scene).geostatic_method == "newton"
 
 
-def test_hydrate_at_zero_fraction_reproduces_the_single_material_pack(tiny_scene):
+HYDRATE_PACK_SIZE = 120
+"""Quartz grains of the hydrate effect's frame: the frictional protocol needs about 100 grains to jam
+reliably; 120 keeps each case near a second."""
+HYDRATE_PRESSURE = 1e6
+"""Confining pressure of the hydrate cases [Pa]: the habit study's p' (validation.hydrate.HabitSpec)."""
+HYDRATE_SATURATION = 0.1
+"""S_h of the hydrate cases [-]: the study's first non-zero saturation, within every habit's reach."""
+HYDRATE_SATURATION_TOL = 0.02
+"""Measured against requested S_h [-]: load-bearing spheres are inserted whole, so the last one overshoots the
+target by at most its own volume; the first spheres fill the largest pores (about a grain radius), one grain
+volume over the pore volume is phi / ((1 - phi) N) = 0.58 / (0.42 x 120) = 0.012, below 0.02."""
+
+
+def _hydrate_scene(tiny_scene, habit=None, saturation=None):
+    """Frictional quartz packs of the tiny scene, with the hydrate effect when ``habit`` is given."""
     d = tiny_scene.to_dict()
-    d["effects"]["enabled"] = d["effects"]["enabled"] + ["hydrate"]
-    d["effects"]["hydrate_fraction"] = 0.0
-    with_hydrate = run_pack_case(_cases(parse_scene(d))[-1])
-    without = run_pack_case(_cases(tiny_scene)[-1])
-    assert with_hydrate == without
+    d["grains"] = {"material": "quartz"}
+    d["pack"]["protocols"] = ["frictional"]
+    d["effects"] = {"enabled": ["tangential", "friction", "gravity", "z_evolution"], "friction": 0.3}
+    d["preset"]["pack_size"] = HYDRATE_PACK_SIZE
+    if habit is not None:
+        d["effects"]["enabled"].append("hydrate")
+        d["effects"].update(hydrate_habit=habit, hydrate_saturation=saturation)
+    return parse_scene(d)
+
+
+def _hydrate_case(tiny_scene, habit=None, saturation=None):
+    return next(c for c in _cases(_hydrate_scene(tiny_scene, habit, saturation)) if c.pressure == HYDRATE_PRESSURE)
+
+
+@pytest.fixture(scope="module")
+def hydrate_cases(tiny_scene):
+    """The hydrate-free frictional frame, every habit at S_h 0, and three habits at S_h 0.1 (one case each)."""
+    from validation.scenes import HYDRATE_HABITS
+
+    out = {"frame": run_pack_case(_hydrate_case(tiny_scene))}
+    for habit in HYDRATE_HABITS:
+        out[habit, 0.0] = run_pack_case(_hydrate_case(tiny_scene, habit, 0.0))
+    for habit in ("pore-filling", "load-bearing", "cementing"):
+        out[habit, HYDRATE_SATURATION] = run_pack_case(_hydrate_case(tiny_scene, habit, HYDRATE_SATURATION))
+    return out
+
+
+def test_hydrate_off_records_no_saturation_as_null(hydrate_cases):
+    frame = hydrate_cases["frame"]
+    assert frame.ok and frame.hydrate_saturation is None
+    from validation.cache import strict_json
+
+    data = json.loads(strict_json(frame))
+    assert data["hydrate_saturation"] is None
+    assert PackCaseResult.from_dict(data).hydrate_saturation is None
+
+
+def test_hydrate_at_zero_saturation_reproduces_the_frame(hydrate_cases):
+    """Exact: at S_h = 0 validation.hydrate.apply_habit returns the relaxed frame itself (no re-relaxation), and
+    the same deterministic kernels run on it, so every number is the same float (tolerance 0)."""
+    from validation.scenes import HYDRATE_HABITS
+
+    frame = hydrate_cases["frame"]
+    for habit in HYDRATE_HABITS:
+        r = hydrate_cases[habit, 0.0]
+        assert r.hydrate_saturation == 0.0, habit
+        assert dataclasses.replace(r, hydrate_saturation=None) == frame, habit
+
+
+def test_pore_filling_hydrate_leaves_the_drained_frame(hydrate_cases):
+    """Pore-filling hydrate is in the pore fluid: the drained pack is the frame, to the last bit."""
+    frame, r = hydrate_cases["frame"], hydrate_cases["pore-filling", HYDRATE_SATURATION]
+    assert r.ok and r.hydrate_saturation == HYDRATE_SATURATION
+    for attr in ("bulk", "shear", "stiffness", "solid_fraction", "coordination", "n"):
+        assert getattr(r, attr) == getattr(frame, attr), attr
+
+
+@pytest.mark.parametrize("habit", ["load-bearing", "cementing"])
+def test_load_bearing_and_cementing_hydrate_stiffen_the_frame(hydrate_cases, habit):
+    frame, r = hydrate_cases["frame"], hydrate_cases[habit, HYDRATE_SATURATION]
+    assert r.ok, r.message
+    assert r.shear > frame.shear and r.bulk > frame.bulk
+    assert r.solid_fraction > frame.solid_fraction  # hydrate grains or cement are solids
+    assert r.hydrate_saturation == pytest.approx(HYDRATE_SATURATION, abs=HYDRATE_SATURATION_TOL)
+
+
+def test_load_bearing_hydrate_adds_grains(hydrate_cases):
+    assert hydrate_cases["load-bearing", HYDRATE_SATURATION].n > hydrate_cases["frame"].n
+
+
+def test_hydrate_habit_and_saturation_enter_the_cache_key(tiny_scene):
+    keys = {_hydrate_case(tiny_scene).key(), _hydrate_case(tiny_scene, "cementing", 0.1).key(),
+            _hydrate_case(tiny_scene, "coating", 0.1).key(), _hydrate_case(tiny_scene, "cementing", 0.2).key()}
+    assert len(keys) == 4
 
 
 ENSEMBLE_TOL = 0.05

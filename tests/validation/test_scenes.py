@@ -6,7 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from validation.scenes import EFFECTS, SCHEMA, SceneError, load_scene, parse_scene, resolve_effects, scene_names
+from validation.scenes import (EFFECTS, HYDRATE_HABITS, SCHEMA, SceneError, load_scene, parse_scene, resolve_effects,
+                               scene_names)
 
 README = Path(__file__).resolve().parents[2] / "validation" / "scenes" / "README.md"
 
@@ -101,9 +102,84 @@ def test_parameter_of_an_effect_that_is_off_is_an_error():
 
 
 def test_effect_on_needs_its_parameter():
+    d = _hydrate_data()
+    del d["effects"]["hydrate_habit"], d["effects"]["hydrate_saturation"]
+    with pytest.raises(SceneError) as exc:
+        parse_scene(d)
+    assert exc.value.errors == (
+        "effects.hydrate_habit: missing; required because effect 'hydrate' is in effects.enabled",
+        "effects.hydrate_saturation: missing; required because effect 'hydrate' is in effects.enabled")
+
+
+def _hydrate_data(**effects):
+    """The quick scene with frictional packs only and the hydrate effect on (``effects`` replace its keys)."""
     d = _quick_data()
-    d["effects"]["enabled"] = d["effects"]["enabled"] + ["hydrate"]
-    with pytest.raises(SceneError, match=r"effects\.hydrate_fraction: missing; required because effect 'hydrate'"):
+    d["pack"]["protocols"] = ["frictional"]
+    d["effects"]["enabled"] = [e for e in d["effects"]["enabled"] if e != "strain_dependence"] + ["hydrate"]
+    del d["effects"]["strain_start"]
+    d["effects"].update(hydrate_habit="cementing", hydrate_saturation=0.1)
+    d["effects"].update(effects)
+    return d
+
+
+@pytest.mark.parametrize("habit", HYDRATE_HABITS)
+def test_hydrate_effect_resolves_habit_and_saturation(habit):
+    o = resolve_effects(parse_scene(_hydrate_data(hydrate_habit=habit, hydrate_saturation=0.25)))
+    assert (o.pack.hydrate_habit, o.pack.hydrate_saturation) == (habit, 0.25)
+    assert "hydrate" in o.effects
+
+
+def test_hydrate_habits_are_the_habits_of_the_physics():
+    import emt
+    import validation.hydrate
+
+    assert HYDRATE_HABITS == emt.HYDRATE_HABITS == validation.hydrate.HABITS
+
+
+def test_hydrate_needs_frictional_packs_only():
+    d = _hydrate_data()
+    d["pack"]["protocols"] = ["frictionless", "frictional"]
+    with pytest.raises(SceneError, match=re.escape("pack.protocols = ['frictionless', 'frictional'] is invalid; "
+                                                   "allowed: ['frictional'] with effect 'hydrate'")):
+        parse_scene(d)
+
+
+def test_hydrate_refuses_frictionless_packs():
+    d = _hydrate_data()
+    d["pack"]["protocols"] = ["frictionless"]
+    d["effects"]["enabled"].remove("friction")
+    del d["effects"]["friction"]
+    with pytest.raises(SceneError) as exc:
+        parse_scene(d)
+    assert exc.value.errors == (("pack.protocols = ['frictionless'] is invalid; allowed: ['frictional'] with effect "
+                                 "'hydrate' (the habits are put in a relaxed frictional frame, "
+                                 "validation.hydrate.apply_habit)"),)
+
+
+def test_unknown_hydrate_habit_lists_the_habits():
+    with pytest.raises(SceneError, match=re.escape("effects.hydrate_habit = 'veins' is invalid; allowed: one of "
+                                                   "'pore-filling', 'load-bearing', 'cementing', 'coating'")):
+        parse_scene(_hydrate_data(hydrate_habit="veins"))
+
+
+@pytest.mark.parametrize("saturation", [0.7, -0.1])
+def test_hydrate_saturation_outside_its_range_is_refused(saturation):
+    with pytest.raises(SceneError, match=re.escape(f"effects.hydrate_saturation = {saturation!r} is invalid; "
+                                                   "allowed: [0, 0.6]")):
+        parse_scene(_hydrate_data(hydrate_saturation=saturation))
+
+
+def test_hydrate_and_strain_dependence_are_exclusive():
+    d = _hydrate_data(strain_start="prepared")
+    d["effects"]["enabled"].append("strain_dependence")
+    with pytest.raises(SceneError, match=re.escape("allowed: 'hydrate' or 'strain_dependence', not both")):
+        parse_scene(d)
+
+
+def test_hydrate_fraction_is_an_unknown_key():
+    d = _hydrate_data(hydrate_fraction=0.2)
+    with pytest.raises(SceneError, match=re.escape("effects.hydrate_fraction: unknown key (did you mean "
+                                                   "'hydrate_saturation'?)")):
         parse_scene(d)
 
 
@@ -171,7 +247,8 @@ def test_effect_off_resolves_to_no_option():
     d["pack"]["protocols"] = ["frictionless"]
     d["effects"] = {"enabled": ["gravity"]}
     o = resolve_effects(parse_scene(d))
-    assert (o.pack.tangential, o.pack.friction, o.pack.hydrate_fraction, o.column.water_table) == (False, None, None, None)
+    assert (o.pack.tangential, o.pack.friction, o.pack.hydrate_habit, o.pack.hydrate_saturation,
+            o.column.water_table) == (False, None, None, None, None)
     assert o.pack.dof_per_grain == 3
     assert o.moduli.tangential is False
 

@@ -86,6 +86,12 @@ class SymmetricLU:
         """Diagonal of U (the pivots, in factorisation order)."""
         return self._lu.U.diagonal()
 
+    @property
+    def row_permutation(self) -> np.ndarray:
+        """SuperLU's row permutation of the reordered matrix (the identity when no pivot left the diagonal,
+        i.e. when A = L D L^T with D the pivots and Sylvester's law of inertia applies to them)."""
+        return np.asarray(self._lu.perm_r)
+
     def solve(self, b: np.ndarray) -> np.ndarray:
         """x with A x = b; ``b`` of shape (D,) or (D, k)."""
         b = np.asarray(b, float)

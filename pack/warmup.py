@@ -42,13 +42,15 @@ def warm_up(frictional: bool = True, progress=None) -> WarmUpResult:
     Parameters
     ----------
     frictional : bool
-        Also the frictional protocol's kernels (Mindlin–Coulomb forces, the compiled FIRE loop).
+        Also the frictional protocol's kernels (Mindlin–Coulomb forces, the compiled FIRE loop) and those of
+        cemented packs (bond forces, the bonded FIRE loop).
     progress : callable or None
         Called with the name of each stage before it runs (for a progress line).
     """
     import emt
     from pack.compress import SKIN_FRACTION, compress
     from pack.generate import random_pack
+    from pack.interactions.bonds import BondSpec, form_bonds
     from pack.minimize import lbfgs as lb
     from pack.neighbours import _binned_counts, _binned_fill, _bin_sort
     from pack.response.moduli import moduli
@@ -94,7 +96,14 @@ def warm_up(frictional: bool = True, progress=None) -> WarmUpResult:
     stage("parallel neighbour lists", parallel_lists)
     stage("linear response", lambda: moduli(relaxed, tangential=True))
     if frictional:
-        stage("frictional relaxation (Mindlin-Coulomb, FIRE)",
-              lambda: compress(start, grains=emt.GLASS, pressure=1e5, protocol="frictional", friction=0.5,
-                               max_iterations=200))
+        rough = stage("frictional relaxation (Mindlin-Coulomb, FIRE)",
+                      lambda: compress(start, grains=emt.GLASS, pressure=1e5, protocol="frictional", friction=0.5,
+                                       max_iterations=200).state)
+
+        def bonded():
+            cemented = form_bonds(rough, BondSpec(emt.HYDRATE, 1e5, 1e5), 0.01, friction=0.5)
+            compress(cemented, grains=cemented.grains, pressure=2e5, protocol="frictional", friction=0.5,
+                     max_iterations=200)
+
+        stage("bonded relaxation (cement bonds, FIRE)", bonded)
     return WarmUpResult(wall_time=time.perf_counter() - t0, stages=tuple(stages))

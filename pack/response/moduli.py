@@ -335,11 +335,14 @@ def _solve_mechanisms_held(state: PackState, net, system, kept: np.ndarray) -> N
     h, _ = reduced_matrix(system, kept)
     f = system.affine_forces[kept]
     x, res = solve_held(h, f, mech, scale)
+    if not np.all(np.isfinite(x)):
+        raise ArithmeticError(f"the prestressed linear response with {mech.shape[1]} mechanisms held gave "
+                              f"non-finite displacements (bordered solve residual {res:.3e})")
     full = np.zeros_like(system.affine_forces)
     full[kept] = x
     corr = f.T @ x
     return NonaffineSolution(displacements=full, correction=0.5 * (corr + corr.T), residual=res,
-                             converged=bool(res < HELD_SOLVE_TOL and np.all(np.isfinite(x))), iterations=1,
+                             converged=bool(res < HELD_SOLVE_TOL), iterations=1,
                              solver="direct-held", spin_pins=pins, regularization=0.0, zero_modes=int(mech.shape[1]))
 
 
@@ -405,6 +408,12 @@ def moduli(state: PackState, method: str = "linear-response", tangential: bool =
     Returns
     -------
     ModuliResult
+
+    Raises
+    ------
+    ArithmeticError
+        When the prestressed linear response cannot be computed: the spring network's mechanisms could not be
+        isolated (pack.response.stiffness.spring_mechanisms) or the held solve gave non-finite displacements.
     """
     _check_common(method, strain)
     if isinstance(friction, str) and friction == USE_STATE:

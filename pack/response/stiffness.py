@@ -736,11 +736,31 @@ def candidate_pairs(state: PackState, margin: float) -> tuple[np.ndarray, np.nda
 #: An eigenvalue of the scaled spring stiffness below this fraction of its mean diagonal is a mechanism [-]
 #: (exact mechanisms are zero to round-off, ~1e-16; the softest elastic modes of the packs are ~1e-6).
 MECHANISM_TOL = 1e-10
-#: Mechanisms sought per block (doubled until fewer are found), the sweeps of the block iteration, and the shift
-#: of the factorised matrix relative to its mean diagonal (far below the softest elastic mode, far above round-off).
+#: Smallest block of the block iteration (the block holds at least twice the mechanisms counted), its largest
+#: number of sweeps, and the shift of the factorised matrix relative to its mean diagonal (far below the softest
+#: elastic mode, far above round-off).
 MECHANISM_BATCH = 32
-MECHANISM_SWEEPS = 4
+MECHANISM_MAX_SWEEPS = 8
 MECHANISM_SHIFT = 1e-12
+
+
+def _negative_inertia(a: sp.spmatrix, shift: float) -> int:
+    """Number of eigenvalues of the symmetric ``a`` below ``shift``: the negative pivots of A - shift I.
+
+    The LU factors are computed in nested-dissection order with no pivot off the diagonal, so A - shift I =
+    L D L^T with D the pivots, and Sylvester's law of inertia gives the count of negative eigenvalues as the
+    count of negative pivots (Parlett, The Symmetric Eigenvalue Problem, 1998, Sec. 3.3). Raises
+    ``ArithmeticError`` if SuperLU had to leave the diagonal (an exactly zero pivot), where the count would
+    not hold.
+    """
+    size = a.shape[0]
+    try:
+        lu = SymmetricLU(a - shift * sp.identity(size, format="csr"), pivot_threshold=0.0)
+    except RuntimeError as exc:  # an exactly singular pivot
+        raise ArithmeticError(f"inertia count of the spring stiffness failed: {exc}") from exc
+    if not np.array_equal(lu.row_permutation, np.arange(size)):
+        raise ArithmeticError("inertia count of the spring stiffness failed: a pivot left the diagonal")
+    return int(np.sum(lu.pivots < 0.0))
 
 
 def spring_mechanisms(h: sp.spmatrix, scale: np.ndarray) -> np.ndarray:
@@ -749,10 +769,15 @@ def spring_mechanisms(h: sp.spmatrix, scale: np.ndarray) -> np.ndarray:
     ``h`` is the reduced spring-only stiffness (kept dofs, no prestress term) [N/m, N, N m]; ``scale`` (D,) makes
     the dofs commensurate (1 for translations, 1 / r for rotations). The mechanisms of frictional packs are
     chains of grains that roll on each other without slip; with the prestress term they are unstable, so the
-    prestressed tangent holds them (:func:`solve_held`). Found by subspace (block inverse) iteration with the
-    factorised, slightly shifted scaled matrix (Saad, Numerical Methods for Large Eigenvalue Problems, 2nd ed.
-    2011, Sec. 5.1): a zero mode converges at the rate shift / lambda_min ~ 1e-4 per sweep against the softest
-    elastic mode; the block doubles until it holds fewer mechanisms than columns. Returns shape (D, k).
+    prestressed tangent holds them (:func:`solve_held`).
+
+    How many there are is counted first, exactly: the eigenvalues below ``MECHANISM_TOL`` times the mean
+    diagonal, by the inertia of the shifted matrix (:func:`_negative_inertia`). A mechanism spread over many
+    grains need not leave a small pivot, so pivot sizes cannot count them. The basis then comes from subspace
+    (block inverse) iteration with the factorised, slightly shifted scaled matrix (Saad, Numerical Methods for
+    Large Eigenvalue Problems, 2nd ed. 2011, Sec. 5.1): a zero mode converges at the rate shift / lambda_min
+    ~ 1e-6 per sweep against the softest elastic mode. Returns shape (D, k); raises ``ArithmeticError`` when
+    the iteration does not find as many mechanisms as counted within ``MECHANISM_MAX_SWEEPS`` sweeps.
     """
     d = sp.diags(scale)
     a = (d @ h @ d).tocsr()
@@ -761,21 +786,27 @@ def spring_mechanisms(h: sp.spmatrix, scale: np.ndarray) -> np.ndarray:
     if size == 0:
         return np.zeros((0, 0))
     diag = float(np.mean(np.abs(a.diagonal())))
+    if diag == 0.0:  # no spring at all: every dof is a mechanism
+        return np.eye(size)
+    count = _negative_inertia(a, MECHANISM_TOL * diag)
+    if count == 0:
+        return np.zeros((size, 0))
     lu = SymmetricLU(a + MECHANISM_SHIFT * diag * sp.identity(size, format="csr"))
-    if not np.any(np.abs(lu.pivots) < ZERO_PIVOT_FACTOR * MECHANISM_SHIFT * diag):
-        return np.zeros((size, 0))  # no (near-)zero pivot: no mechanism (Sylvester's law of inertia)
     rng = np.random.default_rng(0)  # fixed: the same pack gives the same basis
-    k = min(MECHANISM_BATCH, size)
-    while True:
-        x = np.linalg.qr(rng.standard_normal((size, k)))[0]
-        for _ in range(MECHANISM_SWEEPS):
-            x = np.linalg.qr(lu.solve(x))[0]
+    k = min(max(MECHANISM_BATCH, 2 * count), size)
+    x = np.linalg.qr(rng.standard_normal((size, k)))[0]
+    found = 0
+    for sweep in range(MECHANISM_MAX_SWEEPS):
+        x = np.linalg.qr(lu.solve(x))[0]
         ritz = x.T @ (a @ x)
         w, v = np.linalg.eigh(0.5 * (ritz + ritz.T))
         zero = w < MECHANISM_TOL * diag
-        if zero.sum() < k or k >= size:
-            return np.linalg.qr(x @ v[:, zero])[0] if zero.any() else np.zeros((size, 0))
-        k = min(2 * k, size)
+        found = int(zero.sum())
+        if found == count and sweep >= 1:  # a second sweep takes the basis from ~1e-10 to round-off
+            return np.linalg.qr(x @ v[:, zero])[0]
+    raise ArithmeticError(f"spring_mechanisms: the block iteration found {found} of the {count} mechanisms "
+                          f"(eigenvalues below {MECHANISM_TOL:g} of the mean diagonal) in "
+                          f"{MECHANISM_MAX_SWEEPS} sweeps")
 
 
 def solve_held(h: sp.spmatrix, f: np.ndarray, mechanisms: np.ndarray, scale: np.ndarray) -> tuple[np.ndarray, float]:

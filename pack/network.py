@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from pack.state import ContactLaw, PackState
+from pack.state import ContactLaw, PackState, spring_forces
 
 __all__ = ["ContactNetwork", "contact_network", "rattlers", "rattler_min_contacts", "mechanical_coordination",
            "RATTLER_MIN_CONTACTS", "FRICTIONAL_RATTLER_MIN_CONTACTS", "pack_contacts"]
@@ -125,7 +125,9 @@ class ContactNetwork:
     overlap : ndarray, shape (M,)
         Overlaps [m].
     stress : ndarray, shape (3, 3)
-        sigma = (1/V) sum_c f_c n_c (x) l_c (S4 eq. 22), compression positive [Pa].
+        sigma = (1/V) sum_c f_c (x) l_c (S4 eq. 22), symmetrised, compression positive [Pa]; f_c the Hertz
+        normal force plus, for a state with stored tangential springs, the Mindlin tangential force
+        (:func:`pack.state.spring_forces`).
     pressure : float
         trace(stress) / 3 [Pa].
     n_contacts : int
@@ -171,7 +173,8 @@ def pack_contacts(state: PackState):
 
 
 def contact_network(state: PackState, min_contacts: int | None = None) -> ContactNetwork:
-    """Contact network statistics of a pack state (Hertz normal forces from ``emt.contact``).
+    """Contact network statistics of a pack state (Hertz normal forces from ``emt.contact``, tangential forces
+    from the state's stored springs).
 
     Parameters
     ----------
@@ -223,7 +226,11 @@ def contact_network(state: PackState, min_contacts: int | None = None) -> Contac
         fabric = np.einsum("ca,cb->ab", normal[alive], normal[alive]) / int(alive.sum())
     else:
         fabric = np.zeros((3, 3))
-    stress = np.einsum("c,ca,cb->ab", force, normal, branch) / state.volume if m else np.zeros((3, 3))
+    fc = force[:, None] * normal
+    if state.springs is not None and m:  # the stored tangential springs carry part of the stress
+        fc = fc + spring_forces(state, state.springs, i, j, overlap)[0]
+    stress = np.einsum("ca,cb->ab", fc, branch) / state.volume if m else np.zeros((3, 3))
+    stress = 0.5 * (stress + stress.T)
     return ContactNetwork(
         coordination=float(z), coordination_eq33=float(z33), coordination_std=z_std,
         rattler_fraction=float(ratt.mean()) if n else 0.0, rattlers=ratt, contacts_per_grain=count,

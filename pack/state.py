@@ -321,3 +321,20 @@ def contact_stiffness(state: PackState, contacts: Contacts) -> tuple[np.ndarray,
         contact.hertz_stiffness(contacts.overlap, e_star, r_star),
         contact.mindlin_stiffness(contacts.overlap, g_star, r_star),
     )
+
+
+def spring_forces(state: PackState, springs: TangentialSprings, i: np.ndarray, j: np.ndarray,
+                  overlap: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mindlin tangential force f_t = -k_t u on j [N] and k_t [N/m] of the touching pairs (i, j) with overlaps
+    ``overlap`` [m], from the spring displacements u of ``springs`` (zero for a pair without a spring)."""
+    from emt import contact
+
+    key = {(int(a), int(b)): k for k, (a, b) in enumerate(zip(springs.i, springs.j))}
+    u = np.zeros((len(i), 3))
+    for k, (a, b) in enumerate(zip(i, j)):
+        q = key.get((int(a), int(b)))
+        if q is not None:
+            u[k] = springs.displacement[q]
+    _e, g_star, r_star = pair_constants(state, i, j)
+    kt = contact.mindlin_stiffness(overlap, g_star, r_star)
+    return -kt[:, None] * u, kt

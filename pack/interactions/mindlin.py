@@ -43,7 +43,7 @@ from pack.interactions.hertz import (_contact_radius, _hertz_force, _hertz_stiff
                                      _overlap, _sep)
 from pack.network import rattler_min_contacts
 from pack.neighbours import _cell_strain2, _max_disp2, perpendicular_widths
-from pack.state import Bonds, ContactLaw, PackState, TangentialSprings
+from pack.state import Bonds, ContactLaw, PackState, TangentialSprings, spring_forces
 from pack.minimize.fire import _fire_update
 from pack.minimize.lbfgs_kernel import _inv3
 from pack.system import System, _rattler_residual
@@ -721,19 +721,9 @@ def frictional_forces(state: PackState, friction: float | None = None) -> Fricti
     from pack.network import pack_contacts
 
     i, j, branch, overlap, fn = pack_contacts(state)
-    key = {(int(a), int(b)): k for k, (a, b) in enumerate(zip(sp_.i, sp_.j))}
-    u = np.zeros((i.size, 3))
-    for k, (a, b) in enumerate(zip(i, j)):
-        q = key.get((int(a), int(b)))
-        if q is not None:
-            u[k] = sp_.displacement[q]
     dist = np.linalg.norm(branch, axis=1)
     normal = branch / dist[:, None] if i.size else np.zeros((0, 3))
-    from pack.state import pair_constants
-
-    _e, g_star, r_star = pair_constants(state, i, j)
-    kt = contact.mindlin_stiffness(overlap, g_star, r_star)
-    ft = -kt[:, None] * u
+    ft, kt = spring_forces(state, sp_, i, j, overlap)
     fj = fn[:, None] * normal + ft
     sig = np.einsum("ca,cb->ab", fj, branch) / state.volume
     if state.bonds is not None:  # the bonds' forces are in the system's virial, not in the contact arrays

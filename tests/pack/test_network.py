@@ -80,3 +80,23 @@ def test_min_contacts_sets_the_rattler_rule():
 def test_bad_min_contacts_is_rejected():
     with pytest.raises(ValueError, match="min_contacts"):
         contact_network(_squeezed_fcc(), min_contacts=0)
+
+
+#: The one-engine issue's isotropy bound: every deviatoric stress component of an "isotropic" pack below 1e-3 p.
+ISOTROPY = 1e-3
+
+
+def test_frictional_stress_carries_the_tangential_forces():
+    """The network stress of a frictional pack is its full contact stress: normal forces alone leave a
+    deviator of ~1 % of p that the tangential springs balance (docs/measurements.md)."""
+    start = pack.random_pack(n=150, diameters=(0.9e-3, 1.1e-3), distribution="uniform", seed=1)
+    r = pack.compress(start, grains=emt.GLASS, pressure=1e5, protocol="frictional", friction=0.5)
+    assert r.converged
+    net = contact_network(r.state)
+    full = pack.frictional_forces(r.state).stress
+    assert np.allclose(net.stress, full, rtol=1e-12, atol=1e-12 * net.pressure)  # same sum, round-off
+    dev = np.linalg.eigvalsh(net.stress - net.pressure * np.eye(3))
+    assert abs(net.pressure / 1e5 - 1) < ISOTROPY and np.max(np.abs(dev)) < ISOTROPY * net.pressure
+    normal_only = np.einsum("c,ca,cb->ab", net.forces, net.branch / np.linalg.norm(net.branch, axis=1)[:, None],
+                            net.branch) / r.state.volume
+    assert not np.allclose(normal_only, net.stress, rtol=1e-6)  # the springs' share is not negligible

@@ -29,6 +29,10 @@ import numpy as np
 import emt
 import pack
 
+#: Coulomb coefficient of the no-slip probe: a cone no 1e-7 probe reaches (the relaxation engine, springs never
+#: slide; tests/pack/response/test_moduli_prestress.py NO_SLIP).
+NO_SLIP = 1e6
+
 #: Agnolin & Roux 2007 (module docstring): mu -> (Phi, z*) of their frictional compression, rigid limit.
 AGNOLIN_ROUX = {0.3: (0.593, 4.5)}
 
@@ -77,7 +81,7 @@ def probe_row(n: int) -> dict:
     r, _ = frictional(n, 0.5, 1e5, 1)
     out = dict(kind="probe", n=n, friction=0.5, pressure=1e5)
     for name, kw in (("linear_response", dict()),
-                     ("probe_no_slip", dict(method="strain-probe", strain=1e-7, friction=None)),
+                     ("probe_no_slip", dict(method="strain-probe", strain=1e-7, friction=NO_SLIP)),
                      ("probe_sliding", dict(method="strain-probe", strain=1e-7))):
         t = time.perf_counter()
         m = pack.moduli(r.state, tangential=True, **kw)

@@ -36,7 +36,8 @@ which flags every such point in ``Moduli.extrapolated``. Constraints, checked fo
 Z(p) non-decreasing (c_phi >= 0, b >= 0), 0 < phi < 1 and c_K, c_G > 0 on the domain (so K, G > 0 for
 every accepted state with p > 0); even when extrapolating, a state with phi(p) >= 1 or c(Z) <= 0 is
 refused. c(Z) is a polynomial fitted over the calibrated coordinations only and can turn negative
-outside them (the fit lowers its degree until it is positive on the domain).
+outside them (the fit lowers its degree until it is positive on the domain; with ``positive_above`` a factor
+may instead vanish at that coordination, the jamming limit of the shear modulus: :meth:`ElasticLaw.fit`).
 
 The law is an explicit hypoelastic (tangent) law: it gives tangent moduli at a state and their pressure
 derivatives; it is not derived from an energy (cf. Houlsby, Amorosi & Rojas 2005 for a hyperelastic one).
@@ -324,7 +325,8 @@ class ElasticLaw:
            phi and Z widened to phi(p), Z(p) over those pressures.
         4. c_K, c_G: weighted linear least squares on relative errors; the degree is reduced to
            (number of distinct coordinations - 1) when the data cannot determine more, and further until
-           c_K, c_G > 0 over the domain's coordinations (degree 0, a weighted mean ratio, always is).
+           c_K, c_G > 0 over the domain's coordinations (degree 0, a weighted mean ratio, always is), or
+           with ``positive_above`` over every coordination above it (see there).
 
         Parameters
         ----------
@@ -341,10 +343,14 @@ class ElasticLaw:
         degree : int
             Highest degree m of the polynomial c(Z) in 3/Z (0 = constant factor), >= 0.
         positive_above : float or None
-            If given (a coordination [-], > 0; :data:`Z_MIN_STABLE` = 4 is the physical choice), the degree
-            is lowered further until c_K and c_G are positive for every Z >= max(Z_0, positive_above),
-            i.e. along the whole state relation Z(p) down to that coordination; noted in
-            ``residuals.notes``. None (default): no such check.
+            If given (a coordination [-], > 0; :data:`Z_MIN_STABLE` = 4 is the physical choice), c_K and c_G
+            must be positive for every Z > z_low = max(Z_0, positive_above), i.e. along the whole state
+            relation Z(p) down to that coordination. Where the unconstrained fit is not, the factor is fitted
+            again in the form c = (1 - z_low / Z) q(Z), positive above z_low if q is: a modulus that vanishes
+            at the isostatic coordination, as the shear modulus of a pack does at jamming (Z_iso = d + 1 = 4
+            with friction: Somfai et al. 2007, Phys. Rev. E 75, 020301; 2d = 6 without: O'Hern et al. 2003,
+            Phys. Rev. E 68, 011306). Only if neither is positive is the degree lowered. Both steps are noted
+            in ``residuals.notes``. None (default): no such check.
 
         Returns
         -------
@@ -429,16 +435,41 @@ class ElasticLaw:
             z_low = min(z_range[0], max(z0, float(positive_above)))
             x_bottom, x_top = 0.0, 3.0 / z_low
             where = f"Z >= {z_low:.4g}"
+        def fit_vanishing(ratio, deg):
+            # c(x) = (1 - x / x_top) q(x), q of degree deg - 1: c = 0 at Z = z_low, positive above it iff q > 0;
+            # never when z_low is the domain's own lowest Z (the law would accept a state of zero modulus)
+            if not x_top > 3.0 / z_range[0]:
+                return None
+            w = np.vander(3.0 / z, deg, increasing=True) * (1.0 - (3.0 / z) / x_top)[:, None]
+            q, *_ = np.linalg.lstsq(w / ratio[:, None], np.ones_like(ratio), rcond=None)
+            if not _positive_on(q, x_top, x_bottom):
+                return None
+            return tuple(float(c) for c in np.convolve(q, [1.0, -1.0 / x_top]))
+
         deg = used
+        vanishing = []
         while True:
             ck = fit_factor(k / (ak * base), deg)
             cg = fit_factor(g / (ag * base), deg)
-            if deg == 0 or (_positive_on(ck, x_top, x_bottom) and _positive_on(cg, x_top, x_bottom)):
+            if deg == 0:
+                break
+            ok_k, ok_g = _positive_on(ck, x_top, x_bottom), _positive_on(cg, x_top, x_bottom)
+            if positive_above is not None:  # the jamming limit: a modulus may vanish at z_low, not below
+                alt_k = None if ok_k else fit_vanishing(k / (ak * base), deg)
+                alt_g = None if ok_g else fit_vanishing(g / (ag * base), deg)
+                if (ok_k or alt_k) and (ok_g or alt_g):
+                    vanishing = [name for name, alt in (("c_K", alt_k), ("c_G", alt_g)) if alt]
+                    ck, cg = alt_k or ck, alt_g or cg
+                    break
+            elif ok_k and ok_g:
                 break
             deg -= 1
         if deg < used:
             notes.append(f"c(Z) degree reduced from {used} to {deg}: the degree-{used} fit is not positive "
                          f"for {where}")
+        if vanishing:
+            notes.append(f"{' and '.join(vanishing)} fitted to vanish at Z = {3.0 / x_top:.4g}: the unconstrained "
+                         f"degree-{deg} fit is not positive for {where}")
 
         law = cls(grain, ck, cg, z0, pstar, b, float(phi0), float(cphi), prange, None, phi_range, z_range)
         m = law(p, solid_fraction=phi, coordination=z)

@@ -220,6 +220,37 @@ def test_fit_positive_above_lowers_the_degree_until_the_factors_are_positive():
     assert np.all(np.asarray(m.bulk) > 0) and np.all(np.asarray(m.shear) > 0)
 
 
+def test_fit_positive_above_lets_the_shear_modulus_vanish_at_isostaticity():
+    """Frictional packs of the quick preset (200 grains, mu 0.3, 3 seeds x 4 pressures, one machine's run): Z
+    rises little (4.60-4.84) while G / G_affine rises as if it vanished at Z = 4 (the jamming limit). The
+    unconstrained degree-1 and -2 c_G are negative at Z = 4; before the vanishing form, positive_above dropped
+    c_G to a constant with a 0.119 rms misfit (the report's 0.10 check failed)."""
+    from emt.law import Z_MIN_STABLE, _positive_on
+    p = np.repeat([3e4, 1e5, 3e5, 1e6], 3)
+    phi = np.array([0.57471, 0.58348, 0.57447, 0.56608, 0.57352, 0.57819, 0.57228, 0.56864, 0.57194, 0.58056,
+                    0.57219, 0.55920])
+    z = np.array([4.60417, 4.64130, 4.63441, 4.74346, 4.75000, 4.68063, 4.81720, 4.68063, 4.82292, 4.83770,
+                  4.80851, 4.78947])
+    k = np.array([9.138499e7, 9.103517e7, 9.068289e7, 1.389586e8, 1.427145e8, 1.363142e8, 2.042388e8,
+                  1.994725e8, 2.047446e8, 3.158824e8, 2.994407e8, 2.944189e8])
+    g = np.array([4.631239e7, 5.001803e7, 4.186880e7, 8.843828e7, 9.059503e7, 7.495842e7, 1.306551e8,
+                  1.167458e8, 1.277952e8, 2.043055e8, 1.945516e8, 1.720740e8])
+    for degree in (1, 2):
+        free = ElasticLaw.fit(p, phi, z, k, g, grain=emt.GLASS, degree=degree)
+        assert np.polyval(free.shear_coefficients[::-1], 3.0 / Z_MIN_STABLE) < 0  # the case guarded against
+    constant = ElasticLaw.fit(p, phi, z, k, g, grain=emt.GLASS, degree=0)
+    law = ElasticLaw.fit(p, phi, z, k, g, grain=emt.GLASS, positive_above=Z_MIN_STABLE)
+    assert "c_G fitted to vanish at Z = 4" in law.residuals.notes
+    assert law.residuals.shear_rms < 0.6 * constant.residuals.shear_rms  # 0.060 against 0.119
+    c = np.asarray(law.shear_coefficients)
+    assert abs(np.polyval(c[::-1], 3.0 / Z_MIN_STABLE)) < ROUNDOFF_RTOL * abs(c).max()  # zero at Z = 4
+    assert _positive_on(c, 3.0 / Z_MIN_STABLE * (1 - 1e-9))  # positive for every Z > 4
+    m = law(np.logspace(0, 4, 5), extrapolate=True)  # far below the calibration: Z(p) > 4, G > 0
+    assert np.all(np.asarray(m.shear) > 0)
+    with pytest.raises(ValueError, match="coordination"):
+        law(1e5, coordination=3.9, extrapolate=True)  # below isostaticity c_G < 0: refused, never returned
+
+
 def test_fit_rejects_bad_positive_above():
     with pytest.raises(ValueError, match="positive_above"):
         ElasticLaw.fit(*_synthetic(), positive_above=-1.0)

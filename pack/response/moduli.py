@@ -357,7 +357,7 @@ def moduli(state: PackState, method: str = "linear-response", tangential: bool =
            geometric_stiffness: bool = True, strain: float = 1e-7, force_tol: float | None = None,
            friction: float | None = USE_STATE, max_iterations: int = 50, min_contacts: int | None = None,
            network: str = "free", contacts: Contacts | None = None, solver: str = "auto",
-           reference: str = "relax") -> ModuliResult:
+           reference: str | None = None) -> ModuliResult:
     """Full 6x6 stiffness and isotropic moduli of a relaxed pack.
 
     Parameters
@@ -390,14 +390,15 @@ def moduli(state: PackState, method: str = "linear-response", tangential: bool =
         the elastic modulus the linear response computes; contacts that would have been made are still
         counted in the ProbeRecords); "free" lets pairs that close during the probe interact (secant
         response including contact making). See the module docstring.
-    reference : {"relax", "dead-load", "none"}
-        Probe only: how the input's residual imbalance (of order the preparation's force tolerance) is
-        kept out of the probes. "relax": first re-relax the unstrained state in the probe's own model to
+    reference : {"relax", "dead-load", "none"} or None
+        Newton probe only: how the input's residual imbalance (of order the preparation's force tolerance)
+        is kept out of the probes. "relax": first re-relax the unstrained state in the probe's own model to
         ``force_tol`` and start every probe from it (its convergence, residual and iterations count in
         the result's); "dead-load": hold the start imbalance as a constant external load
         (pack.response.probe.start_imbalance), so the start state is an exact equilibrium — needed for
         frictional packs, whose multi-grain rolling zero modes make a re-relaxation below the
         preparation tolerance ill-posed; "none": relax each probe from the affinely strained input.
+        None (default): "dead-load" for a state with stored tangential springs, "relax" otherwise.
     contacts : pack.state.Contacts or None
         Linear response only: the contacts to use (default: every touching pair of ``state``).
     solver : {"auto", "direct", "cg"}
@@ -418,6 +419,8 @@ def moduli(state: PackState, method: str = "linear-response", tangential: bool =
     _check_common(method, strain)
     if isinstance(friction, str) and friction == USE_STATE:
         friction = state.contact_law.friction if (tangential and state.contact_law.frictional) else None
+    if reference is None:
+        reference = "dead-load" if state.springs is not None else "relax"
     if reference not in ("relax", "dead-load", "none"):
         raise ValueError(f"reference = {reference!r}; allowed: 'relax', 'dead-load', 'none'")
     if network not in ("free", "fixed"):
@@ -615,7 +618,7 @@ class SweepResult:
 
 def strain_sweep(state: PackState, strains=(1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3), tangential: bool = True,
                  friction: float | None = None, force_tol: float = DEFAULT_FORCE_TOL,
-                 max_iterations: int = 100, network: str = "free", reference: str = "relax") -> SweepResult:
+                 max_iterations: int = 100, network: str = "free", reference: str | None = None) -> SweepResult:
     """Strain probe at several amplitudes: flat where no contact changes, and where contacts start to change.
 
     Parameters
@@ -634,20 +637,14 @@ def strain_sweep(state: PackState, strains=(1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 
         Newton cap per probe.
     network : {"free", "fixed"}
         Probe contact network (:func:`moduli`); "free" (default) shows where contacts start to change.
-    reference : {"relax", "dead-load", "none"}
-        Handling of the input's residual imbalance (:func:`moduli`); "dead-load" for frictional packs.
+    reference : {"relax", "dead-load", "none"} or None
+        Handling of the input's residual imbalance (:func:`moduli`; None: its default for the state).
 
     Notes
     -----
-    With ``friction`` the probe's springs start from the preparation's stored springs, so contacts that
-    the preparation left on the Coulomb cone slide at any amplitude. Measured (200 glass grains,
-    ``pack.compress_frictional`` at mu = 0.3, 1e5 Pa, force_tol 1e-6, seed 1; 441 contacts): sliding
-    from 1e-9 on (761 sliding contacts summed over the 12 probes), contacts lost from 1e-8, made from
-    1e-5; Hill G / G_no-slip 0.753 (1e-9), 0.717 (1e-8), 0.719 (1e-7), 0.670 (1e-6), 0.555 (1e-5),
-    0.402 (1e-4), 0.173 (1e-3). Newton (secant tangent of the capped springs) did not reach the 1e-10
-    tolerance at any amplitude with sliding contacts (residual ~1e-7 at 1e-9, ~1e-5 at 1e-7): those
-    rows are flagged ``converged = False`` and their moduli are uncertain by roughly residual x p /
-    (strain x G).
+    With ``friction`` the probes run in the relaxation engine from the preparation's stored springs, so
+    contacts that the preparation left on the Coulomb cone slide at any amplitude, and the secant moduli fall
+    with the amplitude from the smallest one on (``contacts_changed`` of the rows says where).
     """
     t0 = time.perf_counter()
     rows = []

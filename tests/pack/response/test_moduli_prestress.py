@@ -78,3 +78,15 @@ def test_probe_of_a_frictional_pack_slides_at_its_cone_and_converges(frictional)
     assert sum(p.sliding for p in pr.probes) > 0
     lr = pack.moduli(frictional, tangential=True)
     assert pr.shear < lr.shear  # sliding contacts soften the secant response
+
+
+def test_newton_no_slip_probe_of_a_frictional_pack_holds_its_start_imbalance(frictional):
+    """friction=None: the Newton probe with springs that never slide; for a state with stored springs its
+    default reference is the dead load (a re-relaxation of the rolling mechanisms is ill-posed)."""
+    default = pack.moduli(frictional, method="strain-probe", strain=1e-7, friction=None)
+    dead = pack.moduli(frictional, method="strain-probe", strain=1e-7, friction=None, reference="dead-load")
+    assert default.converged, default.residual
+    assert default.bulk == dead.bulk and default.shear == dead.shear  # same path: the same numbers
+    lr = pack.moduli(frictional, tangential=True)
+    assert default.bulk == pytest.approx(lr.bulk, rel=NO_SLIP_AGREEMENT)
+    assert default.shear == pytest.approx(lr.shear, rel=NO_SLIP_AGREEMENT)

@@ -47,8 +47,9 @@ from emt import Grain
 
 __all__ = ["HABITS", "HabitSpec", "FrameResult", "HabitResult", "HabitRow", "HabitStudyResult", "prepare_frame",
            "fill_pores", "cement", "apply_habit", "dissociate", "remove_hydrate", "habit_study", "habit_studies",
-           "format_rows", "hydrate_saturation", "habit_tables", "HabitTablesResult", "WATER_BULK_MODULUS", "WATER_DENSITY",
-           "HYDRATE_STRENGTH", "MALLIK_P_SPEED", "SEDIMENT", "HYDRATE"]
+           "format_rows", "hydrate_saturation", "habit_emt_moduli", "HABIT_EMT_MODELS", "habit_tables",
+           "HabitTablesResult", "WATER_BULK_MODULUS", "WATER_DENSITY", "HYDRATE_STRENGTH", "MALLIK_P_SPEED",
+           "SEDIMENT", "HYDRATE"]
 
 #: Hydrate habits of the study (module docstring).
 HABITS = ("pore-filling", "load-bearing", "cementing", "coating")
@@ -324,6 +325,11 @@ class HabitResult:
         """The re-relaxation converged (True when nothing was relaxed)."""
         return self.relaxation is None or bool(self.relaxation.converged)
 
+    @property
+    def bond_coordination(self) -> float:
+        """2 x intact bonds / grains of ``state`` [-] (0 without cement): the Z of the contact-cement model."""
+        return 2.0 * self.bonds / self.state.n if self.bonds else 0.0
+
 
 def apply_habit(frame_state, habit: str, saturation: float, spec: HabitSpec) -> HabitResult:
     """Hydrate of ``habit`` at S_h = ``saturation`` [-] in a relaxed frictional frame, re-relaxed at p' (module
@@ -539,14 +545,61 @@ class HabitStudyResult:
         return np.array([getattr(r, name) for r in self.rows])
 
 
-def _emt(habit, sh, p, meas_frame: _Measured, bond_z: float, spec: HabitSpec):
-    """emt.hydrate_moduli of the habit (S_h = 0: the frame's Hertz–Mindlin end member) -> (K, G, K_sat) [Pa]."""
-    h = "pore-filling" if sh == 0 else habit
-    z = bond_z if h in ("cementing", "coating") else meas_frame.coordination
-    r = emt.hydrate_moduli(spec.sediment, spec.hydrate, p, meas_frame.frame_solid_fraction, sh, coordination=z,
-                           critical_solid_fraction=meas_frame.frame_solid_fraction, fluid_bulk=spec.fluid_bulk,
-                           habit=h)
-    return float(r.dry.bulk), float(r.dry.shear), float(r.saturated.bulk)
+#: The effective-medium model of each habit in :func:`habit_emt_moduli` (``emt.hydrate_moduli``'s docstring).
+HABIT_EMT_MODELS = {
+    "pore-filling": "Helgerud et al. (1999) model 1: Hertz–Mindlin frame, hydrate in the pore fluid",
+    "load-bearing": "Helgerud et al. (1999) model 2: Hertz–Mindlin frame, hydrate in the frame",
+    "cementing": "contact cement at the contacts (Dvorkin & Nur 1996, scheme 1), at the bonds' Z",
+    "coating": "contact cement coating the grains (Dvorkin & Nur 1996, scheme 2), at the bonds' Z",
+}
+
+
+def habit_emt_moduli(habit: str, saturation: float, pressure: float, frame_solid_fraction: float,
+                     frame_coordination: float, bond_coordination: float, spec: HabitSpec):
+    """``emt.hydrate_moduli`` of a habit at a frame's own state: the model each hydrate-bearing pack is set
+    against (:data:`HABIT_EMT_MODELS`; the habit study and the scene effect ``hydrate`` share it).
+
+    The Hertz–Mindlin end member is the hydrate-free frame itself (critical solid fraction s_c = the frame's
+    solid fraction, its Z); the cement habits take the bonds' Z. At S_h = 0 every habit is the pore-filling
+    model, whose dry frame is Hertz–Mindlin at (p', s, Z) (no cement, no hydrate in the frame).
+
+    Parameters
+    ----------
+    habit : {"pore-filling", "load-bearing", "cementing", "coating"}
+        :data:`HABITS`.
+    saturation : float
+        Hydrate saturation S_h [-] (the cement habits: in (0, 1), or 0).
+    pressure : float
+        Effective mean stress p' [Pa] (Hertz–Mindlin habits; the cement habits do not depend on it).
+    frame_solid_fraction : float
+        Sediment-grain volume over the cell volume of the hydrate-free frame [-].
+    frame_coordination : float
+        Mechanical Z of the hydrate-free frame [-].
+    bond_coordination : float
+        2 x intact bonds / grains [-] (cementing, coating; :attr:`HabitResult.bond_coordination`).
+    spec : HabitSpec
+        The materials (``sediment``, ``hydrate`` [Pa, -]) and the pore water's ``fluid_bulk`` [Pa].
+
+    Returns
+    -------
+    emt.HydrateModuliResult
+        ``dry``: drained K, G [Pa] (set against the pack's); ``saturated``: Gassmann with the habit's pore fill.
+
+    Examples
+    --------
+    >>> s, z = 0.6, 5.5
+    >>> r = habit_emt_moduli("cementing", 0.1, 1e6, s, z, 5.0, HabitSpec())
+    >>> print(f"{r.dry.shear:.4e}")  # contact cement: GPa
+    6.2719e+09
+    >>> hm = emt.hertz_mindlin_moduli(emt.QUARTZ, 1e6, s, z)
+    >>> r0 = habit_emt_moduli("cementing", 0.0, 1e6, s, z, 0.0, HabitSpec())
+    >>> bool(np.isclose(r0.dry.shear, hm.shear, rtol=1e-12))  # S_h = 0: the frame's Hertz–Mindlin
+    True
+    """
+    h = "pore-filling" if saturation == 0 else habit
+    z = bond_coordination if h in ("cementing", "coating") else frame_coordination
+    return emt.hydrate_moduli(spec.sediment, spec.hydrate, pressure, frame_solid_fraction, saturation, coordination=z,
+                              critical_solid_fraction=frame_solid_fraction, fluid_bulk=spec.fluid_bulk, habit=h)
 
 
 class _Shared:
@@ -583,8 +636,7 @@ def _before(habit: str, sh: float, spec: HabitSpec, frame, frame_measured: _Meas
     else:
         meas = _measure(h.state)
         meas = dataclasses.replace(meas, solid_fraction=meas.solid_fraction + h.cement_fraction)
-    bond_z = 2.0 * h.bonds / h.state.n if h.bonds else 0.0
-    return _Before(meas, h.state, h.cement_fraction, h.hydrate_grains, h.bonds, bond_z, h.converged,
+    return _Before(meas, h.state, h.cement_fraction, h.hydrate_grains, h.bonds, h.bond_coordination, h.converged,
                    h.saturation_measured)
 
 
@@ -598,7 +650,9 @@ def _row(habit: str, sh: float, spec: HabitSpec, shared: _Shared) -> HabitRow:
     s_meas = b.saturation_measured
     k_sat, vp, vs = _saturated(meas.bulk, meas.shear, habit, meas.frame_solid_fraction, sh, spec)
     k_sat_d, vp_d, vs_d = _saturated(after.bulk, after.shear, habit, after.frame_solid_fraction, 0.0, spec)
-    ek, eg, eks = _emt(habit, sh, spec.effective_pressure, shared.measured, b.bond_coordination, spec)
+    e = habit_emt_moduli(habit, sh, spec.effective_pressure, shared.measured.frame_solid_fraction,
+                         shared.measured.coordination, b.bond_coordination, spec)
+    ek, eg, eks = float(e.dry.bulk), float(e.dry.shear), float(e.saturated.bulk)
     ok = b.converged and after_ok and meas.converged and after.converged and shared.frame.converged
     return HabitRow(saturation=float(sh), saturation_measured=float(s_meas), solid_fraction=meas.solid_fraction,
                     frame_solid_fraction=meas.frame_solid_fraction, coordination=meas.coordination,

@@ -6,7 +6,9 @@ Stages (each one timed; a stage that fails is a reported item in ``Results.stage
 1. ``emt``      closed-form EMT moduli of the scene's grains over its pressures (random close packing).
 2. ``packs``    one case per (protocol, pressure, seed): generate -> compress -> contact network ->
                 moduli; a sweep (serial, local pool or Dask) with every finished case cached.
-3. ``theory``   every EMT model at each pack state's own (p, phi, Z), beside the pack's moduli.
+3. ``theory``   every EMT model at each pack state's own (p, phi, Z), beside the pack's moduli; with the
+                effect ``hydrate`` the habit's model too, which the packs are set against
+                (:func:`validation.hydrate.habit_emt_moduli`).
 4. ``law``      ``emt.ElasticLaw.fit`` per protocol on the fit pressures; fit residuals and a held-out
                 check on the pressures not used in the fit.
 5. ``columns``  a ``fem.Column`` with that law: geostatic state, V_S(z), modes against a finer reference
@@ -274,7 +276,10 @@ class PackCaseResult:
     ``hydrate_saturation``: the measured S_h [-] of the hydrate-bearing pack (effect 'hydrate',
     :func:`validation.hydrate.hydrate_saturation`; pore-filling: the requested S_h, which is in the pore fluid);
     None without the effect. With the effect, every number describes the hydrate-bearing pack (its solid
-    fraction counts hydrate grains and cement; ``iterations`` adds the re-relaxation's).
+    fraction counts hydrate grains and cement; ``iterations`` adds the re-relaxation's), and three more say
+    where its EMT (:func:`validation.hydrate.habit_emt_moduli`) is evaluated: ``frame_solid_fraction`` [-] and
+    ``frame_coordination`` [-] of the relaxed hydrate-free frame, ``bond_coordination`` [-] (2 x intact cement
+    bonds / grains; 0 without cement); all three None without the effect.
     """
 
     protocol: str
@@ -299,6 +304,9 @@ class PackCaseResult:
     dof_per_grain: int = 0
     n: int = 0
     hydrate_saturation: float | None = None
+    frame_solid_fraction: float | None = None
+    frame_coordination: float | None = None
+    bond_coordination: float | None = None
     snapshot: dict = field(default_factory=dict, repr=False)
     times: dict = field(default_factory=dict, compare=False, repr=False)
 
@@ -374,12 +382,16 @@ def run_pack_case(case: PackCase) -> PackCaseResult:
         times["compress"] = time.perf_counter() - t
         status = "ok" if comp.converged else "not-converged"
         message = "" if comp.converged else f"compress did not converge: {comp.message}"
-        relaxed, iterations, extra = comp, int(comp.iterations), {}
+        relaxed, iterations, extra, frame_net = comp, int(comp.iterations), {}, None
         if po["hydrate_habit"] is not None:
             t = time.perf_counter()
+            frame_net = pack.contact_network(comp.state)
             hyd = _with_hydrate(comp.state, po, grain, target)
             times["hydrate"] = time.perf_counter() - t
-            extra = {"hydrate_saturation": float(hyd.saturation_measured)}
+            extra = {"hydrate_saturation": float(hyd.saturation_measured),
+                     "frame_solid_fraction": float(comp.solid_fraction),
+                     "frame_coordination": float(frame_net.coordination),
+                     "bond_coordination": float(hyd.bond_coordination)}
             if hyd.relaxation is not None:
                 relaxed, iterations = hyd.relaxation, iterations + int(hyd.relaxation.iterations)
                 if not hyd.converged:
@@ -401,7 +413,8 @@ def run_pack_case(case: PackCase) -> PackCaseResult:
         state = relaxed.state
 
         t = time.perf_counter()
-        net = pack.contact_network(state)  # the rattler rule of the pack's contact law
+        # the rattler rule of the pack's contact law (the frame's network when the hydrate left the frame as it was)
+        net = frame_net if frame_net is not None and state is comp.state else pack.contact_network(state)
         out.update(coordination=float(net.coordination), coordination_std=float(net.coordination_std),
                    rattler_fraction=float(net.rattler_fraction))
         out["snapshot"] = _snapshot(state, net)
@@ -429,13 +442,23 @@ def _with_hydrate(frame_state, pack_options: dict, grain, pressure: float):
     """The relaxed frictional frame with hydrate of the scene's habit and S_h, re-relaxed at ``pressure`` [Pa]
     with the frame's friction and relaxation knobs (:func:`validation.hydrate.apply_habit`, the code path of
     the habit study). Returns a :class:`validation.hydrate.HabitResult`."""
-    from validation.hydrate import HabitSpec, apply_habit
+    from validation.hydrate import apply_habit
 
     po = pack_options
-    spec = HabitSpec(n=int(frame_state.n), effective_pressure=float(pressure), pore_pressure_rise=0.0,
+    return apply_habit(frame_state, po["hydrate_habit"], po["hydrate_saturation"],
+                       _habit_spec(po, grain, pressure, frame_state.n))
+
+
+def _habit_spec(pack_options: dict, grain, pressure: float, n: int):
+    """The :class:`validation.hydrate.HabitSpec` of the effect ``hydrate`` at ``pressure`` [Pa] on a frame of
+    ``n`` grains of ``grain``: the frame's friction and relaxation knobs, no pore-pressure change, the study's
+    hydrate material and pore water."""
+    from validation.hydrate import HabitSpec
+
+    po = pack_options
+    return HabitSpec(n=int(n), effective_pressure=float(pressure), pore_pressure_rise=0.0,
                      friction=float(po["friction"]), force_tol=po["force_tol"], max_iterations=po["max_iterations"],
                      sediment=grain)
-    return apply_habit(frame_state, po["hydrate_habit"], po["hydrate_saturation"], spec)
 
 
 def _snapshot(state, net) -> dict:
@@ -490,7 +513,14 @@ class SweepInfo:
 class TheoryRow:
     """The converged packs of one (protocol, pressure): seed means (and standard deviations) of p [Pa], phi
     [-], Z [-], K, G [Pa], every EMT model's K, G [Pa] at that mean state, and ``model_notes``: why a model
-    gives no number there (outside its validity range)."""
+    gives no number there (outside its validity range).
+
+    ``reference_model``: the key of the model the packs are set against: "hertz_mindlin" (the affine bound),
+    or with the effect ``hydrate`` "hydrate", the habit's model (:func:`validation.hydrate.habit_emt_moduli`)
+    at the mean p [Pa], hydrate-free frame phi [-] and Z [-] (cement habits: the bonds' Z) and mean measured
+    ``hydrate_saturation`` S_h [-] (None without the effect); the models of :data:`EMT_MODELS` then describe
+    the sediment grains alone at the hydrate-bearing packs' (p, phi, Z).
+    """
 
     protocol: str
     pressure: float
@@ -507,18 +537,21 @@ class TheoryRow:
     model_bulk: dict[str, float]
     model_shear: dict[str, float]
     model_notes: dict[str, str] = field(default_factory=dict)
+    hydrate_saturation: float | None = None
+    reference_model: str = "hertz_mindlin"
 
 
 @dataclass(frozen=True)
 class TheoryResult:
-    """Stage 3: :class:`TheoryRow` per protocol and pressure, and each model's G/K [-] against Z at
-    ``ratio_solid_fraction`` and ``ratio_pressure`` [Pa]."""
+    """Stage 3: :class:`TheoryRow` per protocol and pressure, each model's G/K [-] against Z at
+    ``ratio_solid_fraction`` and ``ratio_pressure`` [Pa], and ``labels``: every model's display name."""
 
     rows: tuple[TheoryRow, ...]
     ratio_coordination: tuple[float, ...]
     ratio_solid_fraction: float
     ratio_pressure: float
     ratio: dict[str, tuple[float, ...]]
+    labels: dict[str, str] = field(default_factory=lambda: dict(EMT_MODELS))
 
 
 def _invalid_note(model: str, coordination: float) -> str:
@@ -531,9 +564,39 @@ def _invalid_note(model: str, coordination: float) -> str:
     return f"not defined at Z = {coordination:.3g}"
 
 
-def compare_theory(scene: Scene, packs) -> TheoryResult:
-    """Every EMT model at each (protocol, pressure)'s mean pack state."""
+def _hydrate_theory(habit: str, cases, pack_options: dict, grain):
+    """The habit's EMT (:func:`validation.hydrate.habit_emt_moduli`) at the cases' mean p [Pa], hydrate-free
+    frame phi [-], Z [-], bond Z [-] and measured S_h [-]: (emt.Moduli of the dry pack, "") or (NaN moduli,
+    why not)."""
+    import emt
+    from validation.hydrate import habit_emt_moduli
+
+    def mean(a):
+        return float(np.mean([getattr(c, a) for c in cases]))
+
+    p = mean("achieved_pressure")
+    try:
+        r = habit_emt_moduli(habit, mean("hydrate_saturation"), p, mean("frame_solid_fraction"),
+                             mean("frame_coordination"), mean("bond_coordination"),
+                             _habit_spec(pack_options, grain, p, cases[0].n))
+    except ValueError as exc:  # outside the model's range (no intact bond, a disc beyond the cement fits)
+        return emt.Moduli(float("nan"), float("nan")), f"not defined here: {exc}"
+    return r.dry, ""
+
+
+def compare_theory(scene: Scene, packs, options: Options | None = None) -> TheoryResult:
+    """Every EMT model at each (protocol, pressure)'s mean pack state; with the effect ``hydrate`` also the
+    habit's model, which the packs are set against (:class:`TheoryRow`). ``options``: the scene's resolved
+    options (None: resolved here)."""
+    from validation.hydrate import HABIT_EMT_MODELS
+
     grain = scene.grains.grain()
+    po = dataclasses.asdict((options or resolve_effects(scene)).pack)
+    habit = po["hydrate_habit"]
+    labels = dict(EMT_MODELS)
+    if habit is not None:
+        labels = {k: f"{v}, sediment grains alone" for k, v in labels.items()}
+        labels["hydrate"] = f"{habit} hydrate at the measured S_h: {HABIT_EMT_MODELS[habit]}"
     rows = []
     for protocol in scene.pack.protocols:
         for p in scene.pack.all_pressures:
@@ -545,17 +608,25 @@ def compare_theory(scene: Scene, packs) -> TheoryResult:
             z = float(v["coordination"].mean())
             m = emt_moduli(grain, float(v["achieved_pressure"].mean()), float(v["solid_fraction"].mean()), z)
             notes = {k: _invalid_note(k, z) for k, x in m.items() if not np.isfinite(float(x.shear))}
+            extra = {}
+            if habit is not None:
+                m["hydrate"], why = _hydrate_theory(habit, cs, po, grain)
+                if why:
+                    notes["hydrate"] = why
+                extra = {"hydrate_saturation": float(np.mean([c.hydrate_saturation for c in cs])),
+                         "reference_model": "hydrate"}
             rows.append(TheoryRow(protocol, float(p), len(cs), float(v["achieved_pressure"].mean()),
                                   float(v["solid_fraction"].mean()), float(v["solid_fraction"].std()),
                                   float(v["coordination"].mean()), float(v["coordination"].std()),
                                   float(v["bulk"].mean()), float(v["shear"].mean()), float(v["bulk"].std()),
                                   float(v["shear"].std()), {k: float(x.bulk) for k, x in m.items()},
-                                  {k: float(x.shear) for k, x in m.items()}, notes))
+                                  {k: float(x.shear) for k, x in m.items()}, notes, **extra))
     zs = [r.coordination for r in rows] or [ISOSTATIC_COORDINATION]
     zz = np.linspace(max(min(zs) - 0.5, 3.5), max(zs) + 0.5, THEORY_RATIO_POINTS)
     th = emt_moduli(grain, THEORY_RATIO_PRESSURE, RANDOM_CLOSE_PACKING_FRACTION, zz)
     return TheoryResult(tuple(rows), tuple(zz.tolist()), RANDOM_CLOSE_PACKING_FRACTION, THEORY_RATIO_PRESSURE,
-                        {k: _curve(np.asarray(m.shear) / np.asarray(m.bulk), zz.shape) for k, m in th.items()})
+                        {k: _curve(np.asarray(m.shear) / np.asarray(m.bulk), zz.shape) for k, m in th.items()},
+                        labels)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -877,7 +948,7 @@ def run(scene: Scene, *, cache: Cache | str | None = None, scheduler=None, worke
                     sorted({f"{c.status}: {c.message}" for c in bad}))[:500]
     if "theory" in stages and any(c.ok for c in packs):
         with _Stage("theory", records):
-            theory = compare_theory(scene, packs)
+            theory = compare_theory(scene, packs, options)
     if "law" in stages and any(c.ok for c in packs):
         with _Stage("law", records) as st:
             fitted, failures = [], []

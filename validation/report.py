@@ -191,12 +191,15 @@ def section_packs(results, out: Path | None = None) -> str:
         ax[0].set_title("Pack solid fraction (mean and std over seeds)")
         ax[1].set_title("Mechanical coordination (mean and std over seeds)")
         parts.append(_img(fig, "solid fraction and coordination against pressure"))
+    hydrate = any(c.hydrate_saturation is not None for c in results.packs)  # effect 'hydrate': measured S_h
     rows = [[c.protocol, c.pressure, c.seed, "held out" if c.held_out else "fit", c.status, c.achieved_pressure,
-             c.solid_fraction, c.coordination, c.rattler_fraction, c.residual, c.iterations,
-             sum(c.times.values()) if c.times else None, c.message[:80]] for c in results.packs]
+             c.solid_fraction, c.coordination, c.rattler_fraction]
+            + ([c.hydrate_saturation if c.hydrate_saturation is not None else "not measured"] if hydrate else [])
+            + [c.residual, c.iterations, sum(c.times.values()) if c.times else None, c.message[:80]]
+            for c in results.packs]
     parts.append("<details><summary>every case</summary>" + _table(
-        ["protocol", "p target [Pa]", "seed", "role", "status", "p reached [Pa]", "phi", "Z", "rattlers", "residual",
-         "iterations", "time [s]", "message"], rows) + "</details>")
+        ["protocol", "p target [Pa]", "seed", "role", "status", "p reached [Pa]", "phi", "Z", "rattlers"]
+        + (["S_h"] if hydrate else []) + ["residual", "iterations", "time [s]", "message"], rows) + "</details>")
     parts.append(_render_pack(results, out))
     return "\n".join(parts) + _checks_of(results, "2 packs")
 
@@ -222,7 +225,7 @@ def section_moduli(results, out: Path | None = None) -> str:
     if th is None or not th.rows:
         return _note(_why(results, "theory", "Moduli against theory")) + _checks_of(results, "3 moduli")
     plt = _plt()
-    labels = _labels(results)
+    labels = _labels(results) | th.labels
     parts = []
     fig, ax = plt.subplots(2, 2, figsize=(11, 8))
     ax = ax.ravel()
@@ -245,7 +248,7 @@ def section_moduli(results, out: Path | None = None) -> str:
             ax[0].loglog(pa, [r.model_bulk[k] for r in rows], ls, color=f"C{idx}", lw=1, label=lab)
             ax[1].loglog(pa, [r.model_shear[k] for r in rows], ls, color=f"C{idx}", lw=1, label=lab)
         for r in rows:
-            for k in r.model_bulk:
+            for k in sorted(r.model_bulk, key=lambda m: m != r.reference_model):  # the model set against first
                 note = r.model_notes.get(k)
                 table.append([proto, r.pressure, labels.get(k, k), note or r.model_bulk[k] / r.bulk,
                               note or r.model_shear[k] / r.shear])
@@ -261,7 +264,10 @@ def section_moduli(results, out: Path | None = None) -> str:
         a.grid(True, alpha=0.3)
         a.legend(fontsize=5)
     parts.append(_img(fig, "pack moduli against EMT"))
-    parts.append(_p("Theory / pack ratio at each pack's own mean (p, phi, Z):")
+    habit = (" The hydrate model is the one the packs are set against, at their hydrate-free frame's phi and Z (the "
+             "cement habits at the bonds' Z) and their measured S_h; the other models are of the sediment grains alone."
+             if any(r.reference_model == "hydrate" for r in th.rows) else "")
+    parts.append(_p("Theory / pack ratio at each pack's own mean (p, phi, Z):" + habit)
                  + _table(["protocol", "p [Pa]", "model", "K theory/pack", "G theory/pack"], table))
     parts.append(_fixed_network(results))
     parts.append(_fcc_wave(results))
@@ -879,11 +885,17 @@ def section_summary_top(results, out: Path | None = None) -> str:
     if th is not None and th.rows:
         for proto in dict.fromkeys(r.protocol for r in th.rows):
             rows = [r for r in th.rows if r.protocol == proto]
-            gk = [r.model_shear["hertz_mindlin"] / r.shear for r in rows]
-            kk = [r.model_bulk["hertz_mindlin"] / r.bulk for r in rows]
-            items.append(f"{proto.capitalize()} packs against affine Hertz–Mindlin EMT at their own (p, phi, Z): EMT / "
-                         f"pack K = {min(kk):.3g}-{max(kk):.3g}, G = {min(gk):.3g}-{max(gk):.3g}"
-                         + (" (relaxation softens the packs below the affine bound)." if min(kk + gk) > 1 else "."))
+            ref = rows[0].reference_model
+            gk = [r.model_shear[ref] / r.shear for r in rows]
+            kk = [r.model_bulk[ref] / r.bulk for r in rows]
+            ratios = f"EMT / pack K = {min(kk):.3g}-{max(kk):.3g}, G = {min(gk):.3g}-{max(gk):.3g}"
+            if ref == "hertz_mindlin":
+                items.append(f"{proto.capitalize()} packs against affine Hertz–Mindlin EMT at their own (p, phi, Z): "
+                             + ratios + (" (relaxation softens the packs below the affine bound)."
+                                         if min(kk + gk) > 1 else "."))
+            else:
+                items.append(f"{proto.capitalize()} packs against the EMT of {th.labels.get(ref, ref)}, at their own "
+                             f"state: {ratios}.")
     for c in results.columns:
         arrival = next((x for x in results.checks if x.section == "5 columns" and x.name.startswith(c.protocol + ": arrivals")), None)
         modal = next((x for x in results.checks if x.section == "5 columns" and x.name.startswith(c.protocol + ": modal")), None)

@@ -236,13 +236,13 @@ def _hydrate_case(tiny_scene, habit=None, saturation=None):
 
 @pytest.fixture(scope="module")
 def hydrate_cases(tiny_scene):
-    """The hydrate-free frictional frame, every habit at S_h 0, and three habits at S_h 0.1 (one case each)."""
+    """The hydrate-free frictional frame, and every habit at S_h 0 and at S_h 0.1 (one case each)."""
     from validation.scenes import HYDRATE_HABITS
 
     out = {"frame": run_pack_case(_hydrate_case(tiny_scene))}
     for habit in HYDRATE_HABITS:
         out[habit, 0.0] = run_pack_case(_hydrate_case(tiny_scene, habit, 0.0))
-    for habit in ("pore-filling", "load-bearing", "cementing"):
+    for habit in HYDRATE_HABITS:
         out[habit, HYDRATE_SATURATION] = run_pack_case(_hydrate_case(tiny_scene, habit, HYDRATE_SATURATION))
     return out
 
@@ -255,18 +255,23 @@ def test_hydrate_off_records_no_saturation_as_null(hydrate_cases):
     data = json.loads(strict_json(frame))
     assert data["hydrate_saturation"] is None
     assert PackCaseResult.from_dict(data).hydrate_saturation is None
+    assert frame.frame_solid_fraction is None and frame.frame_coordination is None and frame.bond_coordination is None
 
 
 def test_hydrate_at_zero_saturation_reproduces_the_frame(hydrate_cases):
     """Exact: at S_h = 0 validation.hydrate.apply_habit returns the relaxed frame itself (no re-relaxation), and
-    the same deterministic kernels run on it, so every number is the same float (tolerance 0)."""
+    the same deterministic kernels run on it, so every number is the same float (tolerance 0); the frame the EMT
+    is evaluated on is the pack itself, without bonds."""
     from validation.scenes import HYDRATE_HABITS
 
     frame = hydrate_cases["frame"]
     for habit in HYDRATE_HABITS:
         r = hydrate_cases[habit, 0.0]
         assert r.hydrate_saturation == 0.0, habit
-        assert dataclasses.replace(r, hydrate_saturation=None) == frame, habit
+        assert (r.frame_solid_fraction, r.frame_coordination, r.bond_coordination) == (
+            frame.solid_fraction, frame.coordination, 0.0), habit
+        assert dataclasses.replace(r, hydrate_saturation=None, frame_solid_fraction=None, frame_coordination=None,
+                                   bond_coordination=None) == frame, habit
 
 
 def test_pore_filling_hydrate_leaves_the_drained_frame(hydrate_cases):
@@ -288,6 +293,77 @@ def test_load_bearing_and_cementing_hydrate_stiffen_the_frame(hydrate_cases, hab
 
 def test_load_bearing_hydrate_adds_grains(hydrate_cases):
     assert hydrate_cases["load-bearing", HYDRATE_SATURATION].n > hydrate_cases["frame"].n
+
+
+def _hydrate_theory_row(tiny_scene, hydrate_cases, habit):
+    """Stage 3 on the one S_h 0.1 case of ``habit``."""
+    from validation.pipeline import compare_theory
+
+    scene = _hydrate_scene(tiny_scene, habit, HYDRATE_SATURATION)
+    theory = compare_theory(scene, [hydrate_cases[habit, HYDRATE_SATURATION]], resolve_effects(scene))
+    (row,) = theory.rows
+    return theory, row
+
+
+@pytest.mark.parametrize("habit", ["pore-filling", "load-bearing", "cementing", "coating"])
+def test_hydrate_packs_are_set_against_the_habit_model(tiny_scene, hydrate_cases, habit):
+    """The theory row of a hydrate-bearing pack is emt.hydrate_moduli of its habit at the pack's own p, its
+    hydrate-free frame's phi and Z (cement habits: the bonds' Z) and its measured S_h. One case: its mean is its
+    own value, and the same arithmetic runs, so the numbers agree exactly (tolerance 0)."""
+    import emt
+    from validation.hydrate import WATER_BULK_MODULUS
+
+    c = hydrate_cases[habit, HYDRATE_SATURATION]
+    assert c.ok, c.message
+    theory, row = _hydrate_theory_row(tiny_scene, hydrate_cases, habit)
+    assert row.reference_model == "hydrate" and row.hydrate_saturation == c.hydrate_saturation
+    assert theory.labels["hydrate"].startswith(f"{habit} hydrate at the measured S_h")
+    assert all(theory.labels[k].endswith("sediment grains alone") for k in row.model_bulk if k != "hydrate")
+    z = c.bond_coordination if habit in ("cementing", "coating") else c.frame_coordination
+    want = emt.hydrate_moduli(emt.QUARTZ, emt.HYDRATE, c.achieved_pressure, c.frame_solid_fraction,
+                              c.hydrate_saturation, coordination=z, critical_solid_fraction=c.frame_solid_fraction,
+                              fluid_bulk=WATER_BULK_MODULUS, habit=habit).dry
+    assert (row.model_bulk["hydrate"], row.model_shear["hydrate"]) == (float(want.bulk), float(want.shear))
+    assert "hydrate" not in row.model_notes
+
+
+def test_pore_filling_model_is_the_frame_hertz_mindlin(tiny_scene, hydrate_cases):
+    """Pore-filling hydrate leaves the drained frame: its model is Hertz–Mindlin (no slip) at the pack's own
+    (p, phi, Z), the frame-only column (the modified Hashin–Shtrikman join at s = s_c is the end member itself;
+    rel. 1e-12: round-off of that join)."""
+    _, row = _hydrate_theory_row(tiny_scene, hydrate_cases, "pore-filling")
+    assert row.model_bulk["hydrate"] == pytest.approx(row.model_bulk["hertz_mindlin"], rel=1e-12)
+    assert row.model_shear["hydrate"] == pytest.approx(row.model_shear["hertz_mindlin"], rel=1e-12)
+
+
+CEMENT_SHEAR_SCALE = 1e9
+"""Shear modulus [Pa] between the two models of a cemented quartz pack at 1 MPa: Hertz–Mindlin (no slip) of the
+sediment alone is ~0.5-0.9 GPa at phi ~0.6, Z 4-7 (G ∝ Z^(2/3) p^(1/3)); contact cement of hydrate at S_h 0.1 is
+several GPa (Dvorkin & Nur 1996 at alpha ~0.3, Ecker et al. 1998)."""
+
+
+def test_cemented_pack_is_set_against_contact_cement_not_the_frame(tiny_scene, hydrate_cases):
+    theory, row = _hydrate_theory_row(tiny_scene, hydrate_cases, "cementing")
+    assert "contact cement" in theory.labels["hydrate"] and "bonds' Z" in theory.labels["hydrate"]
+    assert row.model_shear["hydrate"] > CEMENT_SHEAR_SCALE > row.model_shear["hertz_mindlin"]
+
+
+def test_a_hydrate_run_sets_its_packs_against_the_habit_model(tiny_scene, hydrate_cases):
+    """run() on a cemented scene of one pressure: its theory stage is the one of the case alone (the case is
+    deterministic, so the numbers are the same floats), and results.json carries S_h and the model used."""
+    d = _hydrate_scene(tiny_scene, "cementing", HYDRATE_SATURATION).to_dict()
+    d["pack"].update(pressures=[HYDRATE_PRESSURE], held_out_pressures=[])
+    results = run(parse_scene(d), workers=1, progress=False, stages=("emt", "packs", "theory"))
+    (case,) = results.packs
+    assert case == hydrate_cases["cementing", HYDRATE_SATURATION]
+    from validation.cache import strict_json
+
+    _, row = _hydrate_theory_row(tiny_scene, hydrate_cases, "cementing")
+    (got,) = results.theory.rows
+    assert strict_json(got) == strict_json(row) and got.reference_model == "hydrate"  # JSON: NaN == NaN there
+    again = pipeline.Results.from_json(results.to_json())
+    assert again.packs[0].hydrate_saturation == case.hydrate_saturation
+    assert strict_json(again.theory) == strict_json(results.theory)
 
 
 def test_hydrate_habit_and_saturation_enter_the_cache_key(tiny_scene):

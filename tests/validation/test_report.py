@@ -172,3 +172,51 @@ def test_the_product_describes_no_machine(studied, tmp_path):
 
     text = write_report(studied, tmp_path).html.read_text()
     assert "2-core" not in text and "shared" not in text.lower()
+
+
+MEASURED_SATURATION = 0.1234
+"""A measured S_h [-] to find in the rendered tables (four significant digits: the report's number format)."""
+
+
+def _with_hydrate(results):
+    """The tiny run as if its packs carried the effect 'hydrate': a measured S_h on every case and theory rows
+    set against a habit model (values copied from Hertz–Mindlin x 5, only the rendering is under test)."""
+    packs = tuple(dataclasses.replace(c, hydrate_saturation=MEASURED_SATURATION) for c in results.packs)
+    rows = tuple(dataclasses.replace(r, model_bulk=r.model_bulk | {"hydrate": 5 * r.model_bulk["hertz_mindlin"]},
+                                     model_shear=r.model_shear | {"hydrate": 5 * r.model_shear["hertz_mindlin"]},
+                                     hydrate_saturation=MEASURED_SATURATION, reference_model="hydrate")
+                 for r in results.theory.rows)
+    labels = {k: f"{v}, sediment grains alone" for k, v in results.theory.labels.items()}
+    labels["hydrate"] = "cementing hydrate at the measured S_h: contact cement"
+    theory = dataclasses.replace(results.theory, rows=rows, labels=labels)
+    return dataclasses.replace(results, packs=packs, theory=theory)
+
+
+def test_pack_table_shows_measured_hydrate_saturation_only_with_the_effect(tiny_results):
+    from validation.report import section_packs
+
+    results, _ = tiny_results
+    assert "<th>S_h</th>" not in section_packs(results)
+    text = section_packs(_with_hydrate(results))
+    assert "<th>S_h</th>" in text and f"<td>{MEASURED_SATURATION:.4g}</td>" in text
+
+
+def test_report_from_results_json_shows_the_hydrate_saturation_and_model(tiny_results, tmp_path, capsys):
+    from validation.cli import main
+
+    results, _ = tiny_results
+    data = _strict(write_results(results, tmp_path / "off").read_text())
+    assert all(c["hydrate_saturation"] is None for c in data["packs"])
+    path = write_results(_with_hydrate(results), tmp_path / "on")
+    data = _strict(path.read_text())
+    assert all(c["hydrate_saturation"] == MEASURED_SATURATION for c in data["packs"])
+    assert main(["report", "--from", str(path), "--out", str(tmp_path / "again"), "-q"]) == 0
+    capsys.readouterr()
+    text = (tmp_path / "again" / "report.html").read_text()
+    assert "<th>S_h</th>" in text and f"<td>{MEASURED_SATURATION:.4g}</td>" in text
+    top = text[text.index("<h2>Executive summary</h2>"):text.index("<h2>1 EMT")]
+    assert "packs against the EMT of cementing hydrate at the measured S_h: contact cement" in top
+    table = text[text.index("Theory / pack ratio"):]
+    assert "The hydrate model is the one the packs are set against" in table
+    first = table.index("<td>cementing hydrate at the measured S_h: contact cement</td>")
+    assert first < table.index("<td>Hertz–Mindlin (no slip), sediment grains alone</td>")  # the reference first

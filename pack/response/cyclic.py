@@ -51,7 +51,8 @@ import numpy as np
 
 from pack.state import PackState
 
-__all__ = ["ShearLoop", "CyclicShearResult", "cyclic_shear", "shear_path", "loop_secant_damping", "demobilised",
+__all__ = ["ShearLoop", "CyclicShearResult", "cyclic_shear", "shear_path", "loop_secant_damping", "loop_closure",
+           "OPEN_LOOP", "demobilised",
            "IncrementalResponseResult", "incremental_response", "elastic_limit", "SHEAR_PLANES", "CONTROLS"]
 
 #: Shear planes: name -> (row a, column b) of the strain component gamma = 2 eps_ab, and its Voigt index.
@@ -150,6 +151,11 @@ class CyclicShearResult:
         Linear-response tangent of the start state in the shear plane [Pa].
     secant_by_cycle, damping_by_cycle : ndarray, shape (A, cycles)
         G_sec [Pa] and D [-] of every cycle (their change from cycle to cycle: shakedown, ratcheting).
+    loop_closure : ndarray, shape (A,)
+        :func:`loop_closure` of the last cycle [-]: 0 for a closed (steady) loop. Above ``OPEN_LOOP`` the
+        pack is still shaking down or ratcheting (``open_loops``): its G_sec and D are those of that cycle, not
+        of a steady loop, and D can even be negative (a prepared 150-grain pack at 1e-6, one cycle: closure -0.016,
+        D -0.004); more ``cycles`` or ``damping_by_cycle`` tell whether it settles.
     sliding_fraction : ndarray, shape (A,)
         Largest fraction of sliding contacts (|f_t| >= ``MOBILISED`` mu f_n) during the last cycle [-].
     contacts_lost, contacts_made : ndarray of int, shape (A,)
@@ -180,6 +186,7 @@ class CyclicShearResult:
     linear_shear: float
     secant_by_cycle: np.ndarray
     damping_by_cycle: np.ndarray
+    loop_closure: np.ndarray
     sliding_fraction: np.ndarray
     contacts_lost: np.ndarray
     contacts_made: np.ndarray
@@ -197,6 +204,12 @@ class CyclicShearResult:
     pressure_tol: float
     iterations: int
     wall_time: float
+
+    @property
+    def open_loops(self) -> np.ndarray:
+        """Amplitudes whose last loop does not close (|loop_closure| > ``OPEN_LOOP``): their secant and damping
+        describe a cycle of a pack still shaking down or ratcheting, not a steady hysteresis loop."""
+        return np.abs(self.loop_closure) > OPEN_LOOP
 
     def table(self) -> str:
         """Plain-text table: amplitude, G_sec, G/G_max, D, sliding fraction, contacts lost and made."""
@@ -243,6 +256,26 @@ def loop_secant_damping(strain, stress) -> tuple[float, float]:
     secant = (tau[hi] - tau[lo]) / (g[hi] - g[lo])
     work = float(np.sum(0.5 * (tau[1:] + tau[:-1]) * np.diff(g)))
     return float(secant), float(work / (4.0 * np.pi * 0.5 * secant * amp**2))
+
+
+#: |loop_closure| above which a loop counts as open [-]: the relaxation noise of a closed loop is ~1e-5 of its
+#: stress range (tests/pack/response/test_cyclic.py NOISE); first cycles of 200-grain packs reach ~1e-2 at
+#: 1e-4..1e-3 (demobilised) and ~2e-2 at 1e-6 (prepared, ratcheting).
+OPEN_LOOP = 1e-2
+
+
+def loop_closure(stress) -> float:
+    """(tau_end - tau_start) / (tau_max - tau_min) of one loop [-]: how far it fails to close (signed).
+
+    >>> t = np.linspace(0.0, 2.0 * np.pi, 201)
+    >>> print(f"{loop_closure(np.cos(t)):.1e}")              # a closed loop
+    0.0e+00
+    >>> print(f"{loop_closure(np.cos(t) - 0.1 * t / (2 * np.pi)):.4f}")   # drifts by 0.1 of a ~2.05 range
+    -0.0488
+    """
+    tau = np.asarray(stress, float)
+    span = float(tau.max() - tau.min())
+    return float((tau[-1] - tau[0]) / span) if span > 0 else 0.0
 
 
 def demobilised(state: PackState, friction: float) -> PackState:
@@ -426,6 +459,7 @@ def cyclic_shear(state: PackState, amplitudes, friction: float, cycles: int = 2,
         amplitudes=amps, secant_shear=secant[:, -1].copy(), damping=damping[:, -1].copy(),
         modulus_reduction=secant[:, -1] / linear_shear, linear_shear=float(linear_shear), secant_by_cycle=secant,
         damping_by_cycle=damping,
+        loop_closure=np.array([loop_closure(lp.stress[lp.cycle_rows(cycles)]) for lp in loops]),
         sliding_fraction=np.array([float(lp.sliding_fraction[lp.cycle_rows(cycles)].max()) for lp in loops]),
         contacts_lost=np.array([int(lp.contacts_lost.max()) for lp in loops]),
         contacts_made=np.array([int(lp.contacts_made.max()) for lp in loops]),

@@ -88,7 +88,7 @@ def test_mobilised_friction_slides_at_the_smallest_amplitude(mobilised_pack, swe
     How much the sliding lowers the secant at 1e-6 depends on the pack and on the round-off of the machine that
     prepared it, so it is not asserted here: G/G_max 0.905, D 0.031 for the 500-grain pack of
     docs/measurements.md; below 0.95 for this 150-grain pack on one machine, 1.002 (a one-cycle loop that
-    ratchets by 3 % of its amplitude, D -0.004) on another."""
+    ratchets: loop_closure -0.016, D -0.004) on another."""
     r = cyclic_shear(mobilised_pack, [1e-6], FRICTION, cycles=1, steps_per_quarter=3)
     assert r.converged and r.start_sliding_fraction > 0
     assert r.sliding_fraction[0] > 0 and sweep.sliding_fraction[0] == 0
@@ -234,3 +234,20 @@ def test_cyclic_shear_target_500_grains():
     assert np.all(np.diff(r.modulus_reduction) <= NOISE) and r.modulus_reduction[-1] < TARGET_REDUCTION
     assert abs(r.modulus_reduction[0] - 1) < SMALL_AMPLITUDE_RTOL
     assert np.all(r.damping >= -NOISE) and np.all(np.diff(r.damping) >= -NOISE) and r.damping[-1] > r.damping[0]
+
+
+def test_an_elastic_loop_closes(sweep):
+    """The demobilised 1e-6 loop is elastic: it closes to the relaxation noise, far below OPEN_LOOP."""
+    from pack.response.cyclic import OPEN_LOOP
+    assert sweep.loop_closure.shape == sweep.amplitudes.shape
+    assert abs(sweep.loop_closure[0]) < 100 * NOISE < OPEN_LOOP and not sweep.open_loops[0]
+
+
+def test_loop_closure_of_a_ratcheting_loop():
+    """A loop whose stress drifts by 5 % of its range is open; the measure is signed (identities)."""
+    from pack.response.cyclic import OPEN_LOOP, loop_closure
+    t = np.linspace(0.0, 2.0 * np.pi, 401)
+    assert loop_closure(np.cos(t)) == pytest.approx(0.0, abs=1e-15)
+    drift = np.cos(t) + 0.1 * t / (2.0 * np.pi)  # ends 0.1 above its start; range 2 + ~0.05
+    assert loop_closure(drift) > OPEN_LOOP and loop_closure(-drift) == pytest.approx(-loop_closure(drift))
+    assert loop_closure(np.zeros(5)) == 0.0  # no stress change: nothing to close
